@@ -1,0 +1,224 @@
+"""Typed, frozen training configuration, presets, validation and the derived schedule.
+
+Every field carries its help text in `metadata["help"]`, which is what `python -m mnse_jax.train --help` prints.
+Fields left `None` are derived (see the properties); nothing is mutated after construction.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+ALGOS = ("sac", "mnse")
+BACKENDS = ("mjx", "generalized", "positional", "spring")
+ACTIVATIONS = ("relu", "tanh", "silu", "elu")
+
+
+class ConfigError(ValueError):
+    """A configuration value outside what is allowed; the message is one line naming the value."""
+
+
+def _f(default: Any, help: str, **kw: Any) -> Any:
+    return field(default=default, metadata={"help": help, **kw})
+
+
+@dataclass(frozen=True)
+class TrainConfig:
+    """Everything a training run depends on; `TrainConfig.from_preset(name, **overrides)` builds one."""
+
+    # --- environment
+    env: str = _f("pointmass", "environment: ant, halfcheetah, hopper, walker2d, humanoid, pointmass, onestep")
+    actuator: str = _f("default", "actuator nonlinearity: default (paper table 2), none, saturation, deadzone")
+    eap: float = _f(1.0, "effective action proportion of the actuator, in (0, 1]; 1 = no nonlinearity")
+    backend: str = _f("mjx", "Brax physics backend for the MuJoCo environments")
+    episode_length: int = _f(1000, "time limit in environment steps (a truncation, not a termination)")
+    solver_iterations: int | None = _f(None, "MuJoCo solver iterations; null keeps Brax's per-env setting")
+    ls_iterations: int | None = _f(None, "MuJoCo line-search iterations; null keeps Brax's per-env setting")
+    # --- run
+    algo: str = _f("sac", "algorithm: sac, mnse")
+    preset: str = _f("fast", "hyper-parameter preset applied before the other keys: fast, paper, smoke")
+    seed: int = _f(0, "random seed of the first run; run i of `seeds` uses seed + i")
+    seeds: int = _f(1, "independent seeds trained together in one program (vmapped)")
+    num_envs: int = _f(128, "environments stepped in parallel per seed")
+    total_steps: int = _f(1_000_000, "environment steps per seed (rounded up to whole logging chunks)")
+    run_dir: str | None = _f(None, "output directory; null = runs/<env>-<algo>-eap<eap>-<time>")
+    resume: str | None = _f(None, "run directory to continue from its latest checkpoint")
+    log_every: int = _f(10_000, "environment steps per compiled chunk: metrics are written after each")
+    eval_every: int = _f(50_000, "environment steps between deterministic evaluations (multiple of log_every)")
+    eval_episodes: int = _f(16, "episodes per evaluation, run in parallel")
+    checkpoint_every: int = _f(100_000, "environment steps between checkpoints (also at the end and on Ctrl-C)")
+    progress: bool = _f(True, "show a progress bar with env steps/s and ETA")
+    # --- SAC
+    batch_size: int = _f(256, "minibatch size of every gradient update")
+    buffer_size: int = _f(1_000_000, "replay capacity per seed (capped at total_steps)")
+    learning_starts: int = _f(10_000, "environment steps of uniform random actions before updates begin")
+    updates_per_step: float = _f(0.25, "gradient updates per environment step (x num_envs per vector step)")
+    gamma: float = _f(0.99, "discount factor")
+    tau: float = _f(0.005, "Polyak coefficient of the target critics")
+    actor_lr: float = _f(3e-4, "actor learning rate (Adam)")
+    critic_lr: float = _f(3e-4, "critic learning rate (Adam)")
+    alpha_lr: float = _f(3e-4, "temperature learning rate (Adam)")
+    init_alpha: float = _f(1.0, "initial temperature")
+    target_entropy: float | None = _f(None, "target entropy of the temperature loss; null = -|A|")
+    hidden: tuple[int, ...] = _f((256, 256), "hidden layer widths of actor and critics")
+    activation: str = _f("relu", "hidden activation: relu, tanh, silu, elu")
+    normalize_obs: bool = _f(True, "normalize observations with running mean and variance")
+    reward_scale: float = _f(1.0, "multiplier on rewards in the critic target")
+
+    def __post_init__(self) -> None:
+        validate(self)
+
+    @classmethod
+    def from_preset(cls, name: str = "fast", **overrides: Any) -> TrainConfig:
+        """The preset's values, then `overrides` on top."""
+        if name not in PRESETS:
+            raise ConfigError(f"preset={name!r} is not allowed; allowed: {', '.join(PRESETS)}")
+        return cls(**{**PRESETS[name], "preset": name, **overrides})
+
+    def replace(self, **changes: Any) -> TrainConfig:
+        return dataclasses.replace(self, **changes)
+
+    # --- derived schedule (per seed)
+    def target_entropy_for(self, act_size: int) -> float:
+        return float(-act_size) if self.target_entropy is None else float(self.target_entropy)
+
+    @property
+    def updates_per_vector_step(self) -> int:
+        return round(self.num_envs * self.updates_per_step)
+
+    @property
+    def steps_per_chunk(self) -> int:
+        """Vector steps in one compiled training chunk."""
+        return max(1, math.ceil(self.log_every / self.num_envs))
+
+    @property
+    def prefill_steps(self) -> int:
+        """Vector steps of random actions before learning starts."""
+        return math.ceil(self.learning_starts / self.num_envs)
+
+    @property
+    def num_chunks(self) -> int:
+        """Training chunks after the prefill (at least one)."""
+        remaining = math.ceil(self.total_steps / self.num_envs) - self.prefill_steps
+        return max(1, math.ceil(remaining / self.steps_per_chunk))
+
+    @property
+    def chunk_env_steps(self) -> int:
+        return self.steps_per_chunk * self.num_envs
+
+    @property
+    def total_env_steps(self) -> int:
+        """Environment steps actually run per seed (total_steps rounded up to whole chunks)."""
+        return (self.prefill_steps + self.num_chunks * self.steps_per_chunk) * self.num_envs
+
+    @property
+    def chunks_per_eval(self) -> int:
+        return max(1, round(self.eval_every / self.chunk_env_steps))
+
+    @property
+    def chunks_per_checkpoint(self) -> int:
+        return max(1, round(self.checkpoint_every / self.chunk_env_steps))
+
+    @property
+    def buffer_capacity(self) -> int:
+        return min(self.buffer_size, self.total_env_steps)
+
+
+PRESETS: dict[str, dict[str, Any]] = {
+    # Vectorized default: many environments, few updates per environment step.
+    "fast": {},
+    # Appendix E of the paper (RL Baselines3 Zoo SAC): one environment, one update per step.
+    "paper": {
+        "num_envs": 1,
+        "batch_size": 64,
+        "buffer_size": 1_000_000,
+        "learning_starts": 100_000,
+        "updates_per_step": 1.0,
+        "actor_lr": 3e-4,
+        "critic_lr": 3e-4,
+        "alpha_lr": 3e-4,
+        "tau": 0.005,
+        "gamma": 0.99,
+        "activation": "relu",
+        "hidden": (256, 256),
+        "normalize_obs": False,
+        "log_every": 5_000,
+    },
+    # Seconds on a CPU: for tests and first trials on the tiny environments.
+    "smoke": {
+        "num_envs": 16,
+        "batch_size": 128,
+        "buffer_size": 100_000,
+        "learning_starts": 1_000,
+        "updates_per_step": 0.5,
+        "actor_lr": 1e-3,
+        "critic_lr": 1e-3,
+        "alpha_lr": 1e-3,
+        "hidden": (64, 64),
+        "total_steps": 12_000,
+        "log_every": 2_000,
+        "eval_every": 4_000,
+        "checkpoint_every": 4_000,
+        "episode_length": 100,
+    },
+}
+
+
+def _allowed(name: str, value: Any, options: tuple[str, ...]) -> None:
+    if value not in options:
+        raise ConfigError(f"{name}={value!r} is not allowed; allowed: {', '.join(options)}")
+
+
+def _positive(name: str, value: float, *, zero_ok: bool = False) -> None:
+    if value < 0 or (value == 0 and not zero_ok):
+        bound = ">= 0" if zero_ok else "> 0"
+        raise ConfigError(f"{name}={value!r} is out of range; allowed: {bound}")
+
+
+def validate(c: TrainConfig) -> None:
+    """Raise ConfigError (one line) for the first value outside what is allowed."""
+    from mnse_jax.envs import ACTUATORS, ENV_NAMES  # late import: envs imports brax
+
+    _allowed("env", c.env, ENV_NAMES)
+    _allowed("actuator", c.actuator, ("default", *ACTUATORS))
+    _allowed("algo", c.algo, ALGOS)
+    _allowed("backend", c.backend, BACKENDS)
+    _allowed("activation", c.activation, ACTIVATIONS)
+    if c.preset not in PRESETS:
+        _allowed("preset", c.preset, tuple(PRESETS))
+    if not 0.0 < c.eap <= 1.0:
+        raise ConfigError(f"eap={c.eap!r} is out of range; allowed: 0 < eap <= 1")
+    for name in (
+        "episode_length",
+        "seeds",
+        "num_envs",
+        "total_steps",
+        "log_every",
+        "eval_every",
+        "eval_episodes",
+        "checkpoint_every",
+        "batch_size",
+        "buffer_size",
+    ):
+        _positive(name, getattr(c, name))
+    for name in ("learning_starts", "seed"):
+        _positive(name, getattr(c, name), zero_ok=True)
+    for name in ("solver_iterations", "ls_iterations"):
+        if getattr(c, name) is not None:
+            _positive(name, getattr(c, name))
+    for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "updates_per_step", "reward_scale"):
+        _positive(name, getattr(c, name))
+    if not 0.0 <= c.gamma <= 1.0:
+        raise ConfigError(f"gamma={c.gamma!r} is out of range; allowed: 0 <= gamma <= 1")
+    if not 0.0 < c.tau <= 1.0:
+        raise ConfigError(f"tau={c.tau!r} is out of range; allowed: 0 < tau <= 1")
+    if not c.hidden or any(int(h) <= 0 for h in c.hidden):
+        raise ConfigError(f"hidden={list(c.hidden)!r} is invalid; allowed: a non-empty list of positive widths")
+    ups = c.num_envs * c.updates_per_step
+    if abs(ups - round(ups)) > 1e-9 or round(ups) < 1:
+        raise ConfigError(
+            f"updates_per_step={c.updates_per_step!r} with num_envs={c.num_envs} gives {ups:g} updates per "
+            "vector step; allowed: num_envs * updates_per_step a positive integer"
+        )

@@ -1,0 +1,32 @@
+"""Environments for MNSE: nonlinear actuators, auto-reset with final_obs, toy envs and a registry."""
+
+from mnse_jax.envs.actuators import (
+    ACTUATORS,
+    ActuatorWrapper,
+    apply_actuator,
+    deadzone,
+    redundant_mask,
+    saturation,
+)
+from mnse_jax.envs.onestep import OneStep
+from mnse_jax.envs.pointmass import PointMass, PointMassState
+from mnse_jax.envs.registry import DEFAULT_ACTUATOR, ENV_NAMES, make, spec
+from mnse_jax.envs.wrappers import AutoResetWrapper, EpisodeWrapper
+
+__all__ = [
+    "ACTUATORS",
+    "DEFAULT_ACTUATOR",
+    "ENV_NAMES",
+    "ActuatorWrapper",
+    "AutoResetWrapper",
+    "EpisodeWrapper",
+    "OneStep",
+    "PointMass",
+    "PointMassState",
+    "apply_actuator",
+    "deadzone",
+    "make",
+    "redundant_mask",
+    "saturation",
+    "spec",
+]

@@ -1,0 +1,117 @@
+"""Nonlinear actuators (saturation, deadzone) and the wrapper that puts them in front of an env.
+
+Paper section 6.1, Eq. 14: the policy action ``u`` in [-1, 1] is stretched to ``x = u / eap`` in
+[-1/eap, 1/eap] and passed through a nonlinearity whose output ``y`` spans [-1, 1] again. Exactly a
+fraction ``eap`` (Effective Action Proportion) of ``u``'s range changes ``y``; the rest is redundant
+(many ``u`` give the same ``y``), which is what makes policy entropy a poor proxy for next-state entropy.
+
+All functions are pure and jit/vmap/grad friendly; ``eap`` may be a Python number (validated) or a
+traced array (not validated). ``kind`` must always be a static string.
+"""
+
+from __future__ import annotations
+
+import numbers
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax.envs.base import Env, State, Wrapper
+
+ACTUATORS: tuple[str, ...] = ("none", "saturation", "deadzone")
+
+
+def check_eap(eap: float | jax.Array) -> None:
+    """Raise ValueError when a static (Python/NumPy) ``eap`` is outside (0, 1]; traced values pass."""
+    if isinstance(eap, bool):
+        raise ValueError(f"eap={eap!r} is a bool; expected a number in (0, 1]")
+    if isinstance(eap, numbers.Real | np.ndarray | np.generic):
+        values = np.asarray(eap, dtype=np.float64)
+        if not np.all((values > 0.0) & (values <= 1.0)):
+            raise ValueError(f"eap={eap!r} is outside (0, 1]")
+
+
+def check_kind(kind: str) -> None:
+    """Raise ValueError when ``kind`` is not one of ACTUATORS."""
+    if not isinstance(kind, str) or kind not in ACTUATORS:
+        raise ValueError(f"actuator kind={kind!r} is not one of {ACTUATORS}")
+
+
+def _stretch(u: jax.Array, eap: float | jax.Array) -> jax.Array:
+    """x = u / eap: [-1, 1] -> [-1/eap, 1/eap]."""
+    check_eap(eap)
+    return jnp.asarray(u) / eap
+
+
+def saturation(u: jax.Array, eap: float | jax.Array) -> jax.Array:
+    """y = clip(u / eap, -1, 1); the derivative is exactly 0 where |u / eap| > 1 and 1 elsewhere."""
+    x = _stretch(u, eap)
+    one = jnp.ones_like(x)
+    # Written with strict where's (not jnp.clip) so that grad == 0 exactly on the redundant set
+    # {|x| > 1} and == 1 on its closure's complement, boundaries included (jnp.clip gives 0.5 at ties).
+    return jnp.where(x > 1.0, one, jnp.where(x < -1.0, -one, x))
+
+
+def deadzone(u: jax.Array, eap: float | jax.Array) -> jax.Array:
+    """y = x - high if x >= high, 0 if |x| < high, x + high if x <= -high; x = u/eap, high = 1/eap - 1."""
+    x = _stretch(u, eap)
+    high = 1.0 / eap - 1.0
+    low = -high
+    return jnp.where(x >= high, x - high, jnp.where(x <= low, x - low, jnp.zeros_like(x)))
+
+
+def redundant_mask(u: jax.Array, eap: float | jax.Array, kind: str) -> jax.Array:
+    """True where component ``u`` lies in the redundant (zero-derivative) region of the actuator.
+
+    The region is open (saturated: |x| > 1; dead zone: |x| < high), so at eap=1 nothing is redundant,
+    not even u = +-1, and the mask equals ``grad(apply_actuator) == 0`` everywhere.
+    """
+    check_kind(kind)
+    x = _stretch(u, eap)
+    if kind == "none":
+        return jnp.zeros(x.shape, dtype=bool)
+    if kind == "saturation":
+        return jnp.abs(x) > 1.0
+    high = 1.0 / eap - 1.0
+    return jnp.abs(x) < high
+
+
+def apply_actuator(u: jax.Array, eap: float | jax.Array, kind: str) -> jax.Array:
+    """Dispatch on ``kind`` in ACTUATORS; "none" is the identity (``eap`` still validated)."""
+    check_kind(kind)
+    if kind == "none":
+        check_eap(eap)
+        return jnp.asarray(u)
+    if kind == "saturation":
+        return saturation(u, eap)
+    return deadzone(u, eap)
+
+
+class ActuatorWrapper(Wrapper):
+    """Applies ``apply_actuator(clip(u, -1, 1), eap, kind)`` to every action before the inner step.
+
+    ``state.info["redundant_fraction"]`` (float32 scalar per env) is the share of action components in
+    the redundant region on the last step; reset sets it to 0.0 so the pytree structure never changes.
+    The inner env (and so its control cost) sees the actuator output y, i.e. the effort really applied.
+    """
+
+    def __init__(self, env: Env, kind: str, eap: float) -> None:
+        super().__init__(env)
+        check_kind(kind)
+        check_eap(eap)
+        self.kind = kind
+        self.eap = eap
+
+    def reset(self, rng: jax.Array) -> State:
+        """Reset the inner env and initialise ``info["redundant_fraction"]`` to 0.0."""
+        state = self.env.reset(rng)
+        info = {**state.info, "redundant_fraction": jnp.zeros((), jnp.float32)}
+        return state.replace(info=info)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """Transform the action through the actuator, step the inner env, record the redundant share."""
+        u = jnp.clip(action, -1.0, 1.0)  # (act_dim,)
+        y = apply_actuator(u, self.eap, self.kind)  # (act_dim,)
+        frac = jnp.mean(redundant_mask(u, self.eap, self.kind).astype(jnp.float32), axis=-1)  # ()
+        nstate = self.env.step(state, y)
+        return nstate.replace(info={**nstate.info, "redundant_fraction": frac})

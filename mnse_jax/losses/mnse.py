@@ -1,0 +1,114 @@
+"""MNSE losses: inverse dynamics MLE (Eq. 11) and surrogate losses for the action-map update (Eq. 13).
+
+Every theta loss is a surrogate whose autodiff gradient is the (negated) estimator, so an optimiser that
+DESCENDS the loss ASCENDS the gap term J(theta) = E_{e~pi_i} E_{s'~P(.|s, f_theta(e))} log p_inv(e|s,s').
+The log p_inv weights are always wrapped in stop_gradient. See docs/mnse.md for which estimator is biased
+and by how much (the paper's Eq. 13 is NOT an unbiased gradient of J in general).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+
+from mnse_jax import action_map
+from mnse_jax.inverse_dynamics import accuracy, log_prob, masked_mean
+
+ESTIMATORS = ("paper", "score")
+BASELINES = ("none", "mean")
+
+
+def gap_term(log_pinv: jax.Array, mask: jax.Array | None = None) -> jax.Array:
+    """Diagnostic: masked mean of log p_inv(e|s,s') over the batch (<= 0; 0 means no redundancy)."""
+    return masked_mean(log_pinv, mask)
+
+
+def theta_score(
+    theta: jax.Array,
+    a: jax.Array,
+    estimator: str = "paper",
+    log_pi_inner_fn: Callable[[jax.Array], jax.Array] | None = None,
+) -> jax.Array:
+    """Per-sample log-density whose theta-gradient is the estimator's score. (B,).
+
+    "paper":  log |df/de|^{-1} at e_t = f^{-1}(a_t; theta) held fixed (Eq. 13 / App. D).
+    "score":  the full log pi_theta(a|s) = log pi_i(f^{-1}(a; theta)|s) + log |df^{-1}/da|, which needs
+              ``log_pi_inner_fn(e) -> (B,)`` (the inner policy's log density, batch-aligned with a).
+    """
+    if estimator not in ESTIMATORS:
+        raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
+    e = action_map.inverse(theta, a)  # (B, act_dim), depends on theta
+    if estimator == "paper":
+        return -action_map.log_det_jacobian(theta, jax.lax.stop_gradient(e))
+    if log_pi_inner_fn is None:
+        raise ValueError("estimator='score' needs log_pi_inner_fn(e) -> (B,), got None")
+    return log_pi_inner_fn(e) - action_map.log_det_jacobian(theta, e)
+
+
+def theta_loss(
+    theta: jax.Array,
+    a: jax.Array,
+    log_pinv_weight: jax.Array,
+    mask: jax.Array | None = None,
+    estimator: str = "paper",
+    baseline: str = "none",
+    log_pi_inner_fn: Callable[[jax.Array], jax.Array] | None = None,
+) -> jax.Array:
+    """Score-function surrogate: -grad_theta of this = masked mean of score(a) * (log p_inv - b).
+
+    Args:
+      theta: (act_dim, N) action-map parameters.
+      a: (B, act_dim) env actions from the buffer; e_t = f^{-1}(a_t; theta) is recomputed inside.
+      log_pinv_weight: (B,) log p_inv(e_t | s_t, s_t+1) (stop_gradient is applied here).
+      mask: (B,) bool / float weights; invalid transitions (auto-reset next obs) get 0.
+      estimator: "paper" (Eq. 13, default) or "score" (full env-action score; needs log_pi_inner_fn).
+      baseline: "none", or "mean" (subtract the masked batch mean of the weight). Caution: neither score
+        has zero mean for the piecewise-linear map, so "mean" changes the expectation (docs/mnse.md).
+    """
+    if baseline not in BASELINES:
+        raise ValueError(f"baseline must be one of {BASELINES}, got {baseline!r}")
+    if log_pinv_weight.shape != a.shape[:-1]:
+        raise ValueError(f"log_pinv_weight must have shape {a.shape[:-1]}, got {log_pinv_weight.shape}")
+    w = jax.lax.stop_gradient(log_pinv_weight)  # (B,)
+    if baseline == "mean":
+        w = w - masked_mean(w, mask)
+    score = theta_score(theta, a, estimator, log_pi_inner_fn)  # (B,)
+    return -masked_mean(score * w, mask)
+
+
+def pathwise_theta_loss(
+    theta: jax.Array,
+    e: jax.Array,
+    log_pinv_of_action_fn: Callable[[jax.Array], jax.Array],
+    mask: jax.Array | None = None,
+) -> jax.Array:
+    """Reparameterised surrogate -mean log p_inv(e | s, s'(f_theta(e))); unbiased for grad J.
+
+    ``log_pinv_of_action_fn(a) -> (B,)`` must be differentiable in the env action a (B, act_dim): e.g.
+    log p_inv(e | s, step(s, a)) with a differentiable simulator (MJX) and a reparameterised noise sample,
+    or a learned critic of E[log p_inv | s, e, a]. e (B, act_dim) is held fixed (stop_gradient).
+    """
+    a = action_map.forward(theta, jax.lax.stop_gradient(e))  # (B, act_dim)
+    return -masked_mean(log_pinv_of_action_fn(a), mask)
+
+
+def inverse_dynamics_loss(
+    params: Any,
+    apply_fn: Callable[..., jax.Array],
+    obs: jax.Array,
+    next_obs: jax.Array,
+    e: jax.Array,
+    mask: jax.Array | None = None,
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """Eq. 11 NLL of the binned inverse dynamics; returns (loss, metrics) for value_and_grad(has_aux=True).
+
+    ``apply_fn(params, obs, next_obs) -> logits (B, act_dim, M)``; e (B, act_dim) should be the inner
+    action under the CURRENT map, f_theta^{-1}(a), so p_inv tracks theta (docs/mnse.md).
+    """
+    logits = apply_fn(params, obs, next_obs)
+    lp = log_prob(logits, e)  # (B,)
+    loss = -masked_mean(lp, mask)
+    metrics = {"inv_nll": loss, "inv_accuracy": accuracy(logits, e, mask), "gap_term": -loss}
+    return loss, metrics

@@ -1,0 +1,188 @@
+"""The host loop: a run directory, vmapped seeds, chunked training, metrics, evaluation, checkpoints, resume.
+
+The device runs whole chunks; between chunks the host writes a `metrics.jsonl` line, evaluates when due and saves
+an orbax checkpoint when due, at the end, and on Ctrl-C. Resuming restores the whole state (parameters, optimizer
+states, buffer, environment states, keys, counters), so a resumed run reproduces the uninterrupted one bit for bit
+on the same device.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from omegaconf import OmegaConf
+
+from mnse_jax.checkpoint import Checkpointer
+from mnse_jax.config import TrainConfig
+from mnse_jax.interrupt import GracefulInterrupt
+from mnse_jax.metrics import MetricsWriter, drop_records_after, read_metrics
+from mnse_jax.trainer import Trainer, TrainState, make_trainer
+
+CONFIG_FILE = "config.yaml"
+METRICS_FILE = "metrics.jsonl"
+CURVE_FILE = "learning_curve.png"
+
+
+@dataclass(frozen=True)
+class RunResult:
+    run_dir: Path
+    state: TrainState  # leading seed axis on every leaf
+    chunks_done: int
+    interrupted: bool
+
+
+def default_run_dir(config: TrainConfig) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{config.env}-{config.algo}-eap{config.eap:g}-{stamp}"
+
+
+def save_config(config: TrainConfig, path: Path) -> None:
+    OmegaConf.save(OmegaConf.structured(config), path)
+
+
+def load_config(run_dir: Path) -> TrainConfig:
+    path = Path(run_dir) / CONFIG_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"resume={str(run_dir)!r} has no {CONFIG_FILE}; allowed: a run directory")
+    loaded = OmegaConf.merge(OmegaConf.structured(TrainConfig), OmegaConf.load(path))
+    return OmegaConf.to_object(loaded)  # type: ignore[return-value]
+
+
+def seed_keys(config: TrainConfig) -> jax.Array:
+    """(seeds, 2) keys; seed i of a vmapped run is the same key as a single run with seed + i."""
+    return jnp.stack([jax.random.PRNGKey(config.seed + i) for i in range(config.seeds)])
+
+
+@dataclass(frozen=True)
+class Compiled:
+    """The trainer's functions vmapped over seeds and jitted; the chunk donates its input state."""
+
+    init: Any
+    prefill: Any
+    chunk: Any
+    evaluate: Any
+
+
+def commit(tree: Any) -> Any:
+    """Place every leaf on the default device explicitly, as a restored checkpoint is.
+
+    jit caches committed and uncommitted arguments separately; committing the fresh state too means the chunk
+    program is traced once, also across a resume.
+    """
+    return jax.device_put(tree, jax.devices()[0])
+
+
+def compile_trainer(trainer: Trainer) -> Compiled:
+    return Compiled(
+        init=jax.jit(jax.vmap(trainer.init)),
+        prefill=jax.jit(jax.vmap(trainer.prefill), donate_argnums=0),
+        chunk=jax.jit(jax.vmap(trainer.train_chunk), donate_argnums=0),
+        evaluate=jax.jit(jax.vmap(trainer.evaluate)),
+    )
+
+
+def _host(metrics: dict[str, jax.Array], seeds: int) -> dict[str, Any]:
+    """Per-seed values as a float (one seed) or a list of floats (several)."""
+    out: dict[str, Any] = {}
+    for k, v in metrics.items():
+        arr = np.asarray(v, dtype=np.float64).reshape(seeds)
+        out[k] = float(arr[0]) if seeds == 1 else arr.tolist()
+    return out
+
+
+def _progress(config: TrainConfig, initial: int):
+    if not config.progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=config.total_env_steps, initial=initial, unit="step", unit_scale=True, dynamic_ncols=True)
+
+
+def run(
+    config: TrainConfig,
+    *,
+    run_dir: str | Path | None = None,
+    max_chunks: int | None = None,
+    trainer: Trainer | None = None,
+) -> RunResult:
+    """Train `config` (or continue `config.resume`) and return the final state.
+
+    `max_chunks` stops after that many chunks of this call (the run stays resumable), for tests and time budgets.
+    """
+    resume_dir = Path(config.resume) if config.resume else None
+    if resume_dir is not None:
+        saved = load_config(resume_dir)
+        config = saved.replace(total_steps=config.total_steps, progress=config.progress, resume=str(resume_dir))
+        run_dir = resume_dir
+    run_dir = Path(run_dir or config.run_dir or default_run_dir(config))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    save_config(config.replace(resume=None), run_dir / CONFIG_FILE)
+    trainer = trainer or make_trainer(config)
+    fns = compile_trainer(trainer)
+    seeds = config.seeds
+    ckpt = Checkpointer(run_dir / "checkpoints")
+    start_chunk = 0
+    if resume_dir is not None and ckpt.latest_step() is not None:
+        abstract = jax.eval_shape(jax.vmap(trainer.init), seed_keys(config))
+        start_chunk = int(ckpt.latest_step())
+        state = ckpt.restore(start_chunk, abstract)
+        drop_records_after(run_dir / METRICS_FILE, key="chunk", value=start_chunk)
+    else:
+        state = fns.prefill(commit(fns.init(seed_keys(config))))
+    env_steps = (config.prefill_steps + start_chunk * config.steps_per_chunk) * config.num_envs
+    bar = _progress(config, env_steps)
+    interrupted = False
+    chunks_done = saved_chunk = start_chunk
+    with MetricsWriter(run_dir / METRICS_FILE) as writer, GracefulInterrupt() as stop:
+        start_time = last_time = time.perf_counter()
+        for chunk in range(start_chunk, config.num_chunks):
+            if max_chunks is not None and chunk - start_chunk >= max_chunks:
+                break
+            state, metrics = fns.chunk(state)
+            record = {"chunk": chunk + 1, **_host(metrics, seeds)}
+            now = time.perf_counter()
+            record["env_steps"] = (config.prefill_steps + (chunk + 1) * config.steps_per_chunk) * config.num_envs
+            record["env_steps_per_s"] = config.chunk_env_steps * seeds / (now - last_time)
+            record["time_s"] = now - start_time
+            last = chunk + 1 == config.num_chunks
+            if (chunk + 1) % config.chunks_per_eval == 0 or last:
+                record.update(_host(fns.evaluate(state), seeds))
+            writer.write(record)
+            chunks_done = chunk + 1
+            if bar is not None:
+                bar.update(config.chunk_env_steps)
+                bar.set_postfix(sps=f"{record['env_steps_per_s']:.0f}", ret=_short(record))
+            interrupted = stop.requested
+            if (chunk + 1) % config.chunks_per_checkpoint == 0 or last or interrupted:
+                ckpt.save(chunk + 1, state, metadata={"chunk": chunk + 1, "env_steps": record["env_steps"]})
+                saved_chunk = chunk + 1
+            if interrupted:
+                break
+            last_time = time.perf_counter()
+        if chunks_done > saved_chunk:  # stopped early by max_chunks: keep the run resumable
+            ckpt.save(chunks_done, state, metadata={"chunk": chunks_done})
+    if bar is not None:
+        bar.close()
+    ckpt.close()
+    _plot(run_dir)
+    return RunResult(run_dir=run_dir, state=state, chunks_done=chunks_done, interrupted=interrupted)
+
+
+def _short(record: dict[str, Any]) -> str:
+    value = record.get("eval/episode_return", record.get("train/episode_return"))
+    if value is None:
+        return "-"
+    return f"{float(np.nanmean(np.asarray(value, dtype=float))):.1f}"
+
+
+def _plot(run_dir: Path) -> None:
+    from mnse_jax.plotting import plot_learning_curves
+
+    if read_metrics(run_dir / METRICS_FILE):
+        plot_learning_curves({run_dir.name: run_dir / METRICS_FILE}, run_dir / CURVE_FILE)

@@ -1,0 +1,136 @@
+"""The host loop and the command line: run directory, resume equality, bad input."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import numpy as np
+import pytest
+
+from mnse_jax.config import TrainConfig
+from mnse_jax.metrics import read_metrics
+from mnse_jax.run import run
+
+TIMING_KEYS = {"env_steps_per_s", "time_s"}
+TINY = dict(
+    env="pointmass",
+    num_envs=8,
+    hidden=(32, 32),
+    total_steps=2_400,
+    learning_starts=400,
+    log_every=400,
+    eval_every=800,
+    checkpoint_every=800,
+    progress=False,
+)
+
+
+def tiny(**kw) -> TrainConfig:
+    return TrainConfig.from_preset("smoke", **{**TINY, **kw})
+
+
+def strip_timing(records: list[dict]) -> list[dict]:
+    return [{k: v for k, v in r.items() if k not in TIMING_KEYS} for r in records]
+
+
+def test_resume_equals_uninterrupted_run(tmp_path):
+    config = tiny(seeds=2)
+    full = run(config, run_dir=tmp_path / "full")
+    first = run(config, run_dir=tmp_path / "split", max_chunks=2)
+    assert first.chunks_done == 2 and not first.interrupted
+    resumed = run(config.replace(resume=str(tmp_path / "split")))
+    assert resumed.chunks_done == config.num_chunks == full.chunks_done
+    for a, b in zip(jax.tree.leaves(full.state), jax.tree.leaves(resumed.state), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert strip_timing(read_metrics(tmp_path / "full" / "metrics.jsonl")) == strip_timing(
+        read_metrics(tmp_path / "split" / "metrics.jsonl")
+    )
+
+
+def test_run_directory_contents(tmp_path):
+    result = run(tiny(), run_dir=tmp_path / "r")
+    names = {p.name for p in result.run_dir.iterdir()}
+    assert {"config.yaml", "metrics.jsonl", "learning_curve.png", "checkpoints"} <= names
+    records = read_metrics(result.run_dir / "metrics.jsonl")
+    assert [r["chunk"] for r in records] == list(range(1, tiny().num_chunks + 1))
+    assert all(r["env_steps_per_s"] > 0 for r in records)
+    assert sum("eval/episode_return" in r for r in records) == 3  # every 2 chunks and at the end
+    assert (result.run_dir / "learning_curve.png").stat().st_size > 1000
+
+
+def cli(*args: str, cwd) -> subprocess.CompletedProcess:
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    return subprocess.run(
+        [sys.executable, "-m", "mnse_jax.train", *args],
+        capture_output=True,
+        text=True,
+        cwd=cwd,
+        env=env,
+        timeout=600,
+    )
+
+
+def test_cli_trains_end_to_end(tmp_path):
+    out = tmp_path / "cli"
+    proc = cli(
+        "preset=smoke",
+        "total_steps=1600",
+        "learning_starts=400",
+        "log_every=400",
+        "num_envs=8",
+        "hidden=[32,32]",
+        f"run_dir={out}",
+        "progress=false",
+        "seeds=2",
+        cwd=tmp_path,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "final eval return" in proc.stdout
+    last = read_metrics(out / "metrics.jsonl")[-1]
+    assert len(last["eval/episode_return"]) == 2
+    config = (out / "config.yaml").read_text()
+    assert "seeds: 2" in config and "hidden:" in config
+
+
+@pytest.mark.parametrize(
+    ("arg", "message"),
+    [
+        ("env=nope", "env='nope' is not allowed"),
+        ("eap=0", "eap=0.0 is out of range"),
+        ("eap=1.5", "eap=1.5 is out of range"),
+        ("total_steps=-10", "total_steps=-10 is out of range"),
+        ("num_envs=abc", "num_envs='abc' is not a valid integer"),
+        ("bogus=1", "unknown key 'bogus'"),
+        ("algo=ppo2", "algo='ppo2' is not allowed"),
+        ("actuator=weird", "actuator='weird' is not allowed"),
+        ("notakeyvalue", "is not of the form key=value"),
+    ],
+)
+def test_cli_rejects_bad_input_in_one_line(tmp_path, arg, message):
+    proc = cli(arg, cwd=tmp_path)
+    assert proc.returncode == 2
+    lines = [ln for ln in proc.stderr.splitlines() if ln.startswith("error:")]
+    assert len(lines) == 1 and message in lines[0], proc.stderr
+    assert "Traceback" not in proc.stderr
+
+
+def test_cli_help_lists_every_key(tmp_path):
+    proc = cli("--help", cwd=tmp_path)
+    assert proc.returncode == 0
+    for field in TrainConfig.__dataclass_fields__:
+        assert f"  {field}=" in proc.stdout, field
+
+
+def test_resume_of_missing_directory_is_one_line_error(tmp_path):
+    proc = cli(f"resume={tmp_path / 'nothing'}", cwd=tmp_path)
+    assert proc.returncode == 2 and "has no config.yaml" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_metrics_lines_are_json(tmp_path):
+    result = run(tiny(total_steps=800), run_dir=tmp_path / "m")
+    for line in (result.run_dir / "metrics.jsonl").read_text().splitlines():
+        json.loads(line)

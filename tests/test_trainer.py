@@ -1,0 +1,128 @@
+"""The compiled trainer end to end on the tiny environments: learning, storage, retracing, determinism, seeds."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mnse_jax.checkpoint import Checkpointer
+from mnse_jax.config import TrainConfig
+from mnse_jax.run import commit
+from mnse_jax.trainer import make_trainer
+
+TINY = dict(env="pointmass", num_envs=8, hidden=(32, 32), total_steps=2_400, learning_starts=400, log_every=400)
+
+
+def tiny(**kw) -> TrainConfig:
+    return TrainConfig.from_preset("smoke", **{**TINY, **kw})
+
+
+def assert_trees_equal(a, b) -> None:
+    for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_sac_learns_pointmass_past_threshold():
+    """Random actions return ~27 and a PD controller ~93 (see mnse_jax/envs/pointmass.py); 70 means learned."""
+    config = TrainConfig.from_preset("smoke", env="pointmass")
+    _, metrics = jax.jit(make_trainer(config).train)(jax.random.PRNGKey(0))
+    returns = np.asarray(metrics["eval/episode_return"])
+    assert returns[0] < 60
+    assert returns[-1] > 70, returns
+
+
+def test_transitions_store_true_next_obs_and_discounts():
+    """Time-limit truncation keeps discount 1 and stores the pre-reset observation as next_obs."""
+    config = tiny(episode_length=5, learning_starts=8 * 20, buffer_size=1000)
+    trainer = make_trainer(config)
+    state = jax.jit(trainer.prefill)(jax.jit(trainer.init)(jax.random.PRNGKey(0)))
+    data = jax.tree.map(np.asarray, state.buffer.data)
+    n_envs, steps = config.num_envs, config.prefill_steps
+    obs = data.obs[: steps * n_envs].reshape(steps, n_envs, -1)
+    nxt = data.next_obs[: steps * n_envs].reshape(steps, n_envs, -1)
+    disc = data.discount[: steps * n_envs].reshape(steps, n_envs)
+    continuing = np.all(np.isclose(nxt[:-1], obs[1:]), axis=-1)  # (steps-1, E): next_obs is the next obs
+    terminated = disc[:-1] == 0
+    # Every step is either a continuation, a termination or a truncation (every 5th step of an episode).
+    truncated = ~continuing & ~terminated
+    assert truncated.sum() > 0 and continuing.sum() > 0
+    assert np.all(disc[:-1][truncated] == 1.0)
+    assert not np.any(np.all(np.isclose(nxt[:-1][truncated], obs[1:][truncated]), axis=-1))
+
+
+def test_termination_on_onestep_stores_discount_zero():
+    config = tiny(env="onestep", learning_starts=8 * 4, episode_length=10, normalize_obs=False)
+    trainer = make_trainer(config)
+    state = jax.jit(trainer.prefill)(jax.jit(trainer.init)(jax.random.PRNGKey(0)))
+    rows = int(state.buffer.size)
+    data = jax.tree.map(lambda x: np.asarray(x)[:rows], state.buffer.data)
+    np.testing.assert_array_equal(data.discount, 0.0)
+    np.testing.assert_allclose(data.next_obs[:, 0], np.maximum(data.action[:, 0], 0.0), atol=1e-6)
+    np.testing.assert_array_equal(data.obs, 0.0)
+
+
+def test_train_chunk_traces_once_including_after_restore(tmp_path):
+    trainer = make_trainer(tiny())
+    chunk = jax.jit(trainer.train_chunk)
+    state = jax.jit(trainer.prefill)(jax.jit(trainer.init)(jax.random.PRNGKey(0)))
+    state = commit(state)  # restored arrays are committed to a device; so is the host loop's state
+    for _ in range(3):
+        state, _ = chunk(state)
+    assert chunk._cache_size() == 1
+    with Checkpointer(tmp_path) as ckpt:
+        ckpt.save(1, state)
+        restored = ckpt.restore(1, jax.eval_shape(trainer.init, jax.random.PRNGKey(0)))
+    chunk(restored)
+    assert chunk._cache_size() == 1
+
+
+def test_same_seed_same_metrics_different_seed_differs():
+    trainer = make_trainer(tiny())
+    train = jax.jit(trainer.train)
+    _, m0 = train(jax.random.PRNGKey(0))
+    _, m0_again = train(jax.random.PRNGKey(0))
+    _, m1 = train(jax.random.PRNGKey(1))
+    assert_trees_equal(m0, m0_again)
+    assert not np.allclose(m0["critic_loss"], m1["critic_loss"])
+
+
+def test_vmapped_seeds_equal_seeds_run_one_by_one():
+    trainer = make_trainer(tiny())
+    keys = jnp.stack([jax.random.PRNGKey(0), jax.random.PRNGKey(1)])
+    _, batched = jax.jit(jax.vmap(trainer.train))(keys)
+    single = jax.jit(trainer.train)
+    for i in range(2):
+        _, alone = single(keys[i])
+        for name in ("critic_loss", "alpha", "eval/episode_return", "train/episode_return"):
+            np.testing.assert_allclose(batched[name][i], alone[name], rtol=2e-3, atol=1e-4, err_msg=name)
+
+
+def test_metrics_have_documented_keys_and_counters():
+    config = tiny()
+    _, m = jax.jit(make_trainer(config).train)(jax.random.PRNGKey(0))
+    for key in (
+        "critic_loss",
+        "actor_loss",
+        "alpha",
+        "entropy",
+        "redundant_fraction",
+        "train/episode_return",
+        "eval/episode_return",
+        "env_steps",
+        "updates",
+    ):
+        assert key in m and m[key].shape == (config.num_chunks,), key
+    steps = np.asarray(m["env_steps"])
+    assert steps[-1] == config.total_env_steps
+    np.testing.assert_array_equal(np.diff(steps), config.chunk_env_steps)
+    assert int(m["updates"][-1]) == config.num_chunks * config.steps_per_chunk * config.updates_per_vector_step
+
+
+@pytest.mark.parametrize("actuator", ["saturation", "deadzone"])
+def test_redundant_fraction_reported_under_actuator(actuator):
+    config = tiny(actuator=actuator, eap=0.3, total_steps=800, learning_starts=400)
+    _, m = jax.jit(make_trainer(config).train)(jax.random.PRNGKey(0))
+    frac = float(m["redundant_fraction"][-1])
+    assert 0.2 < frac <= 1.0  # far from 0: with eap 0.3, 70% of a uniform action range is redundant
