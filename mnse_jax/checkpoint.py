@@ -58,6 +58,25 @@ def _abstract(tree: Any) -> Any:
     return jax.tree.map(one, tree)
 
 
+def _is_empty(x: Any) -> bool:
+    return hasattr(x, "shape") and hasattr(x, "dtype") and 0 in tuple(x.shape)
+
+
+def _drop_empty(tree: Any) -> Any:
+    """Zero-size arrays (e.g. MJX's `act` for models without actuator state) -> None: orbax refuses them."""
+    return jax.tree.map(lambda x: None if _is_empty(x) else x, tree)
+
+
+def _refill_empty(template: Any, restored: Any) -> Any:
+    """Put the zero-size leaves of `template` back where `_drop_empty` left None, on the default device."""
+    device = jax.devices()[0]
+
+    def one(t: Any, r: Any) -> Any:
+        return jax.device_put(np.zeros(t.shape, t.dtype), device) if _is_empty(t) else r
+
+    return jax.tree.map(one, template, restored)
+
+
 class Checkpointer:
     """Keeps the `max_to_keep` newest checkpoints of one training-state pytree under `directory`."""
 
@@ -128,7 +147,7 @@ class Checkpointer:
         latest = self.latest_step()
         if latest is not None and step <= latest:
             raise ValueError(f"step {step} must be greater than the latest saved step {latest}")
-        self._mgr.save(step, args=ocp.args.StandardSave(state), custom_metadata=custom, force=True)
+        self._mgr.save(step, args=ocp.args.StandardSave(_drop_empty(state)), custom_metadata=custom, force=True)
         if wait:
             self.wait_until_finished()
 
@@ -145,12 +164,13 @@ class Checkpointer:
         Returns jax arrays bitwise equal to the saved ones (Python scalar leaves come back as Python scalars).
         """
         step = self._resolve_step(step)
-        target = _abstract(abstract_state)
+        target = _drop_empty(_abstract(abstract_state))
         self._check_compatible(step, target)
         # Leaves without a target sharding go where they were saved if that device exists, else to the default
         # device (e.g. a GPU checkpoint opened on a CPU-only machine).
         fallback = jax.sharding.SingleDeviceSharding(jax.devices()[0])
-        return self._mgr.restore(step, args=ocp.args.StandardRestore(target, fallback_sharding=fallback))
+        restored = self._mgr.restore(step, args=ocp.args.StandardRestore(target, fallback_sharding=fallback))
+        return _refill_empty(abstract_state, restored)
 
     def _check_compatible(self, step: int, target: Any) -> None:
         """Raise ValueError listing leaves whose presence, shape or dtype differ from checkpoint `step`."""

@@ -66,6 +66,18 @@ class TrainConfig:
     activation: str = _f("relu", "hidden activation: relu, tanh, silu, elu")
     normalize_obs: bool = _f(True, "normalize observations with running mean and variance")
     reward_scale: float = _f(1.0, "multiplier on rewards in the critic target")
+    # --- MNSE (algo=mnse)
+    mapping_bins: int = _f(20, "N: linear pieces of the action map f_theta per action dimension")
+    inverse_bins: int = _f(20, "M: bins of the inverse-dynamics multinomial per action dimension")
+    theta_lr: float = _f(3e-4, "learning rate of the action-map parameters theta (Adam)")
+    inverse_lr: float = _f(3e-4, "learning rate of the inverse dynamics model (Adam)")
+    inverse_hidden: tuple[int, ...] = _f((256, 256), "hidden layer widths of the inverse dynamics model")
+    theta_estimator: str = _f("paper", "theta gradient: paper (Eq. 13) or score (full score of pi(a|s))")
+    theta_baseline: str = _f("none", "variance reduction of the theta gradient: none or mean (batch baseline)")
+    gap_reward: bool = _f(False, "Eq. 9 reading: add alpha * log p_inv(e|s,s') to the reward")
+    # --- diagnostics
+    nse_states: int = _f(8, "start states of the next-state entropy estimate (fixed for the whole run)")
+    nse_samples: int = _f(256, "policy samples per start state for the kNN next-state entropy estimate")
 
     def __post_init__(self) -> None:
         validate(self)
@@ -186,6 +198,8 @@ def validate(c: TrainConfig) -> None:
     _allowed("algo", c.algo, ALGOS)
     _allowed("backend", c.backend, BACKENDS)
     _allowed("activation", c.activation, ACTIVATIONS)
+    _allowed("theta_estimator", c.theta_estimator, ("paper", "score"))
+    _allowed("theta_baseline", c.theta_baseline, ("none", "mean"))
     if c.preset not in PRESETS:
         _allowed("preset", c.preset, tuple(PRESETS))
     if not 0.0 < c.eap <= 1.0:
@@ -208,14 +222,27 @@ def validate(c: TrainConfig) -> None:
     for name in ("solver_iterations", "ls_iterations"):
         if getattr(c, name) is not None:
             _positive(name, getattr(c, name))
-    for name in ("actor_lr", "critic_lr", "alpha_lr", "init_alpha", "updates_per_step", "reward_scale"):
+    for name in (
+        "actor_lr",
+        "critic_lr",
+        "alpha_lr",
+        "init_alpha",
+        "updates_per_step",
+        "reward_scale",
+        "theta_lr",
+        "inverse_lr",
+    ):
         _positive(name, getattr(c, name))
     if not 0.0 <= c.gamma <= 1.0:
         raise ConfigError(f"gamma={c.gamma!r} is out of range; allowed: 0 <= gamma <= 1")
     if not 0.0 < c.tau <= 1.0:
         raise ConfigError(f"tau={c.tau!r} is out of range; allowed: 0 < tau <= 1")
-    if not c.hidden or any(int(h) <= 0 for h in c.hidden):
-        raise ConfigError(f"hidden={list(c.hidden)!r} is invalid; allowed: a non-empty list of positive widths")
+    for name in ("hidden", "inverse_hidden"):
+        widths = getattr(c, name)
+        if not widths or any(int(h) <= 0 for h in widths):
+            raise ConfigError(f"{name}={list(widths)!r} is invalid; allowed: a non-empty list of positive widths")
+    if c.nse_samples < 4:
+        raise ConfigError(f"nse_samples={c.nse_samples!r} is out of range; allowed: >= 4 (kNN with k=3)")
     ups = c.num_envs * c.updates_per_step
     if abs(ups - round(ups)) > 1e-9 or round(ups) < 1:
         raise ConfigError(

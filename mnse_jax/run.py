@@ -182,7 +182,11 @@ def _short(record: dict[str, Any]) -> str:
 
 
 def _plot(run_dir: Path) -> None:
-    from mnse_jax.plotting import plot_learning_curves
+    try:
+        from mnse_jax.plotting import plot_learning_curves
+    except ImportError as err:  # matplotlib is optional on headless compute hosts
+        print(f"note: no {CURVE_FILE} ({err})")
+        return
 
     if read_metrics(run_dir / METRICS_FILE):
         plot_learning_curves({run_dir.name: run_dir / METRICS_FILE}, run_dir / CURVE_FILE)

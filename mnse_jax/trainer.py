@@ -20,8 +20,9 @@ from mnse_jax import buffer as buffer_lib
 from mnse_jax import normalization
 from mnse_jax.agents import make_agent
 from mnse_jax.config import TrainConfig
+from mnse_jax.entropy import knn_entropy
+from mnse_jax.envs import DEFAULT_ACTUATOR, redundant_mask, spec
 from mnse_jax.envs import make as make_env
-from mnse_jax.envs import spec
 from mnse_jax.types import Agent, Metrics, PyTree, Transition
 
 
@@ -87,6 +88,7 @@ def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env |
     agent = make_agent(config, obs_size, act_size)
     n_envs = config.num_envs
     reset_fn, step_fn = jax.vmap(env.reset), jax.vmap(env.step)
+    actuator = DEFAULT_ACTUATOR[config.env] if config.actuator == "default" else config.actuator
 
     def norm(stats: normalization.RunningStats, obs: jax.Array) -> jax.Array:
         return normalization.normalize(stats, obs, config.normalize_obs)
@@ -150,6 +152,8 @@ def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env |
             "finished_episodes": jnp.sum(done),
             "redundant_fraction": jnp.mean(nxt.info["redundant_fraction"]),
         }
+        if "e" in extras:  # the same inner actions through the identity map, for comparison with f_theta
+            metrics["inner_redundant_fraction"] = jnp.mean(redundant_mask(extras["e"], config.eap, actuator))
         return new_state, metrics
 
     def update_agent(state: TrainState, key: jax.Array) -> tuple[TrainState, Metrics]:
@@ -191,6 +195,20 @@ def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env |
         summary["updates"] = state.updates
         return state, summary
 
+    def next_state_entropy(state: TrainState) -> jax.Array:
+        """kNN estimate of H(S_t+1 | S_t = s, pi) (Definition 4.1), averaged over fixed start states s."""
+        probe_key, sample_key = jax.random.split(jax.random.fold_in(state.eval_key, 7))
+        starts = jax.vmap(eval_env.reset)(jax.random.split(probe_key, config.nse_states))  # same every call
+
+        def one_start(start: State, key: jax.Array) -> jax.Array:
+            tiled = jax.tree.map(lambda x: jnp.broadcast_to(x, (config.nse_samples, *x.shape)), start)
+            action, _ = agent.act(state.agent, norm(state.obs_stats, tiled.obs), key)
+            nxt = jax.vmap(eval_env.step)(tiled, action)
+            return knn_entropy(nxt.obs, k=3, min_dist=1e-6)
+
+        keys = jax.random.split(jax.random.fold_in(sample_key, state.env_steps), config.nse_states)
+        return jnp.mean(jax.vmap(one_start)(starts, keys))
+
     def evaluate(state: TrainState) -> Metrics:
         eval_keys = jax.random.split(jax.random.fold_in(state.eval_key, state.env_steps), config.eval_episodes)
         env_state = jax.vmap(eval_env.reset)(eval_keys)
@@ -213,6 +231,7 @@ def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env |
             "eval/episode_return_std": jnp.std(total),
             "eval/episode_length": counts[1] / config.eval_episodes,
             "eval/redundant_fraction": counts[0] / jnp.maximum(counts[1], 1.0),
+            "eval/next_state_entropy": next_state_entropy(state),
         }
 
     def train(key: jax.Array) -> tuple[TrainState, Metrics]:

@@ -403,3 +403,17 @@ def test_restore_on_other_topology(tmp_path: Path) -> None:
         jax.random.key_data(got["k"]), jax.random.key_data(jax.random.split(jax.random.key(3), 2))
     )
     assert got["x"].devices() == {jax.devices()[0]}
+
+
+def test_zero_size_leaves_round_trip(tmp_path: Path) -> None:
+    """MJX states carry zero-size arrays (e.g. `act` of a model without actuator state); orbax refuses those."""
+    state = {
+        "act": jnp.zeros((4, 0)),
+        "qpos": jnp.arange(6.0).reshape(2, 3),
+        "nested": {"empty": jnp.zeros((0,), jnp.int32)},
+    }
+    with Checkpointer(tmp_path) as ckpt:
+        ckpt.save(1, state)
+        restored = ckpt.restore(1, jax.eval_shape(lambda: state))
+    assert restored["act"].shape == (4, 0) and restored["nested"]["empty"].dtype == jnp.int32
+    np.testing.assert_array_equal(restored["qpos"], state["qpos"])

@@ -80,6 +80,7 @@ def quad_expectation(estimator: str, theta: jax.Array = THETA, weight_shift: flo
     return _estimator_grad(theta, a, lw, W_Q, estimator)
 
 
+@functools.partial(jax.jit, static_argnums=1)
 def boundary_terms(theta: jax.Array, g_fn=None) -> jax.Array:
     """Reynolds-transport terms the a-space score function misses (docs/mnse.md, Eq. B):
     sum_p dF(p)/dtheta * pi_i(p) * [G(p-, F(p)) / k(p-) - G(p+, F(p)) / k(p+)] over moving breakpoints p."""
@@ -190,6 +191,29 @@ def test_constant_weight_paper_estimator_is_env_entropy_gradient(jit: bool) -> N
     seg = am.segment_index(THETA, E_Q)[:, 0]
     mass = jnp.zeros(N_MAP).at[seg].add(W_Q)
     np.testing.assert_allclose(g[0], mass - jax.nn.softmax(THETA[0]), atol=1e-6)
+
+
+@pytest.mark.parametrize("jit", [False, True])
+def test_paper_estimator_hand_formula_multidim_masked(jit: bool) -> None:
+    """-grad theta_loss = sum_i m_i w_i (softmax_d - onehot(seg_id)) / sum_i m_i, per dimension d."""
+    theta = jnp.asarray(np.random.default_rng(3).normal(size=(3, 5)), jnp.float32)
+    rng = np.random.default_rng(4)
+    a = jnp.asarray(rng.uniform(-1, 1, size=(16, 3)), jnp.float32)
+    w = jnp.asarray(-rng.uniform(0, 3, size=16), jnp.float32)
+    mask = jnp.asarray(rng.uniform(size=16) < 0.7)
+    fn = jax.grad(mnse.theta_loss)
+    fn = jax.jit(fn, static_argnums=(4, 5)) if jit else fn
+    g = -fn(theta, a, w, mask, "paper", "none")
+    seg = np.asarray(am.segment_index(theta, am.inverse(theta, a)))  # (16, 3)
+    sm = np.asarray(jax.nn.softmax(theta, -1))
+    m, wn = np.asarray(mask, float), np.asarray(w, float)
+    expect = sum(m[i] * wn[i] * (sm - np.eye(5)[seg[i]]) for i in range(16)) / m.sum()
+    np.testing.assert_allclose(g, expect, atol=1e-5)
+    # The baseline subtracts the masked mean of w only.
+    g_mean = -fn(theta, a, w, mask, "paper", "mean")
+    wb = wn - (m * wn).sum() / m.sum()
+    expect_mean = sum(m[i] * wb[i] * (sm - np.eye(5)[seg[i]]) for i in range(16)) / m.sum()
+    np.testing.assert_allclose(g_mean, expect_mean, atol=1e-5)
 
 
 def test_bad_options_raise() -> None:

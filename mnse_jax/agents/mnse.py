@@ -1,0 +1,127 @@
+"""MNSE (paper Algorithm 1) as an `Agent`: SAC on the inner action e, a learned map a = f_theta(e), and an
+inverse dynamics model p_inv(e | s, s') fit by maximum likelihood.
+
+Each update step, on one minibatch (Algorithm 1, lines 8-10):
+1. re-invert the stored environment actions with the current map, e_t = f^{-1}(a_t; theta), and take one
+   maximum-likelihood step of p_inv on (s_t, s_t+1, e_t) (Eq. 11);
+2. take one step of theta along the Theorem 5.2 estimator with the updated p_inv (Eq. 13, `theta_estimator`);
+3. take one SAC step of the inner policy with the new theta held fixed: the critic is on the environment action
+   a (whose meaning does not change when theta moves), the actor is reparameterized through f_theta, and the
+   entropy term is the inner policy's log pi_i(e|s). With `gap_reward` the reward also gets alpha * log p_inv.
+docs/mnse.md explains these choices.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from mnse_jax import action_map, inverse_dynamics
+from mnse_jax.agents.sac import SACState, make_sac_parts
+from mnse_jax.config import TrainConfig
+from mnse_jax.losses.mnse import inverse_dynamics_loss, theta_loss
+from mnse_jax.networks import ACTIVATIONS, log_prob, mode
+from mnse_jax.types import Agent, Metrics, PyTree, Transition
+from mnse_jax.update import gradient_update
+
+
+@struct.dataclass
+class MNSEState:
+    """SAC's state for the inner policy plus the action map and the inverse dynamics model."""
+
+    sac: SACState
+    theta: jax.Array  # (act_dim, N)
+    theta_opt: PyTree
+    inverse: PyTree
+    inverse_opt: PyTree
+
+
+def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
+    """MNSE on top of SAC's parts; the inner action is stored in `extras["e"]` for diagnostics."""
+    sac = make_sac_parts(config, obs_size, act_size)
+    inverse_net = inverse_dynamics.InverseDynamics(
+        act_size, config.inverse_bins, tuple(config.inverse_hidden), ACTIVATIONS[config.activation]
+    )
+    theta_tx = optax.adam(config.theta_lr)
+    inverse_tx = optax.adam(config.inverse_lr)
+
+    def inv_loss(params, obs, next_obs, e):
+        return inverse_dynamics_loss(params, inverse_net.apply, obs, next_obs, e)
+
+    inverse_step = gradient_update(inv_loss, inverse_tx)
+
+    def th_loss(theta, a, log_pinv, policy_params, obs):
+        def log_pi_inner(e: jax.Array) -> jax.Array:
+            loc, scale = sac.policy_net.apply(policy_params, obs)
+            return log_prob(loc, scale, jnp.arctanh(jnp.clip(e, -1 + 1e-6, 1 - 1e-6)))
+
+        loss = theta_loss(
+            theta,
+            a,
+            log_pinv,
+            estimator=config.theta_estimator,
+            baseline=config.theta_baseline,
+            log_pi_inner_fn=log_pi_inner if config.theta_estimator == "score" else None,
+        )
+        return loss, {}
+
+    theta_step = gradient_update(th_loss, theta_tx)
+
+    def init(key: jax.Array) -> MNSEState:
+        sac_key, inverse_key = jax.random.split(key)
+        theta = action_map.init_theta(act_size, config.mapping_bins)
+        obs = jnp.zeros((1, obs_size))
+        inverse = inverse_net.init(inverse_key, obs, obs)
+        return MNSEState(
+            sac=sac.init(sac_key),
+            theta=theta,
+            theta_opt=theta_tx.init(theta),
+            inverse=inverse,
+            inverse_opt=inverse_tx.init(inverse),
+        )
+
+    def act(state: MNSEState, obs: jax.Array, key: jax.Array) -> tuple[jax.Array, dict[str, jax.Array]]:
+        e, _ = sac.sample(state.sac.policy, obs, key)  # (B, A) inner action
+        return action_map.forward(state.theta, e), {"e": e}
+
+    def act_mode(state: MNSEState, obs: jax.Array) -> jax.Array:
+        loc, _ = sac.policy_net.apply(state.sac.policy, obs)
+        return action_map.forward(state.theta, mode(loc))
+
+    def random_act(state: MNSEState, key: jax.Array, n: int) -> tuple[jax.Array, dict[str, jax.Array]]:
+        e = jax.random.uniform(key, (n, act_size), minval=-1.0, maxval=1.0)
+        return action_map.forward(state.theta, e), {"e": e}
+
+    def update(state: MNSEState, batch: Transition, key: jax.Array) -> tuple[MNSEState, Metrics]:
+        # 1. Inverse dynamics on the inner actions under the current map (Eq. 11).
+        e = action_map.inverse(state.theta, batch.action)  # (B, A)
+        inverse, inverse_opt, _, inv_metrics = inverse_step(
+            state.inverse, state.inverse_opt, batch.obs, batch.next_obs, e
+        )
+        # 2. Action map along the Theorem 5.2 estimator, weighted by the updated log p_inv.
+        logits = inverse_net.apply(inverse, batch.obs, batch.next_obs)  # (B, A, M)
+        log_pinv = inverse_dynamics.log_prob(logits, e)  # (B,)
+        theta, theta_opt, _, _ = theta_step(
+            state.theta, state.theta_opt, batch.action, log_pinv, state.sac.policy, batch.obs
+        )
+        # 3. SAC on the inner policy through the new, fixed map.
+        frozen = jax.lax.stop_gradient(theta)
+        sac_batch = batch
+        if config.gap_reward:
+            bonus = jnp.exp(state.sac.log_alpha) * log_pinv
+            sac_batch = batch.replace(reward=batch.reward + jax.lax.stop_gradient(bonus))
+        sac_state, sac_metrics = sac.update(state.sac, sac_batch, key, lambda x: action_map.forward(frozen, x))
+        k = action_map.slopes(theta)  # (A, N)
+        metrics = {
+            **sac_metrics,
+            **inv_metrics,
+            "gap_term": jnp.mean(log_pinv),
+            "slope_min": jnp.min(k),
+            "slope_max": jnp.max(k),
+        }
+        new_state = MNSEState(sac=sac_state, theta=theta, theta_opt=theta_opt, inverse=inverse, inverse_opt=inverse_opt)
+        return new_state, metrics
+
+    return Agent(init=init, act=act, mode=act_mode, random_act=random_act, update=update)
