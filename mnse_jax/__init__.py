@@ -1,0 +1,33 @@
+"""mnse_jax: Maximum Next-State Entropy and SAC as one compiled JAX program on Brax/MJX physics.
+
+Public API (imported lazily, so `python -m mnse_jax.train --help` does not load jax or brax):
+`TrainConfig`, `make_trainer`, `run`, `make_env`, and the modules `action_map`, `inverse_dynamics`, `toy`, `envs`.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+__version__ = "0.1.0"
+
+_LAZY = {
+    "TrainConfig": ("mnse_jax.config", "TrainConfig"),
+    "make_trainer": ("mnse_jax.trainer", "make_trainer"),
+    "Trainer": ("mnse_jax.trainer", "Trainer"),
+    "TrainState": ("mnse_jax.trainer", "TrainState"),
+    "run": ("mnse_jax.run", "run"),
+    "make_env": ("mnse_jax.envs", "make"),
+}
+_MODULES = ("action_map", "inverse_dynamics", "toy", "envs", "entropy", "networks", "stats")
+
+__all__ = [*_LAZY, *_MODULES]
+
+
+def __getattr__(name: str) -> Any:
+    if name in _LAZY:
+        module, attr = _LAZY[name]
+        return getattr(importlib.import_module(module), attr)
+    if name in _MODULES:
+        return importlib.import_module(f"mnse_jax.{name}")
+    raise AttributeError(f"module 'mnse_jax' has no attribute {name!r}")

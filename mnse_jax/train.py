@@ -27,9 +27,12 @@ def main(argv: list[str] | None = None) -> int:
     from mnse_jax.metrics import read_metrics
 
     records = [r for r in read_metrics(result.run_dir / "metrics.jsonl") if "eval/episode_return" in r]
-    final = np.asarray(records[-1]["eval/episode_return"], dtype=float) if records else np.array([np.nan])
-    status = "interrupted; resume with resume=" + str(result.run_dir) if result.interrupted else "done"
-    print(f"{status}: {result.run_dir}  final eval return {np.mean(final):.2f} (seeds: {final.tolist()})")
+    status = f"interrupted; continue with resume={result.run_dir}" if result.interrupted else "done"
+    if records:
+        final = np.atleast_1d(np.asarray(records[-1]["eval/episode_return"], dtype=float))
+        print(f"{status}: {result.run_dir}  final eval return {np.mean(final):.2f} (seeds: {final.round(2).tolist()})")
+    else:
+        print(f"{status}: {result.run_dir}  (no evaluation yet)")
     return 0
 
 

@@ -1,4 +1,4 @@
-"""Test-wide settings: a persistent XLA compilation cache so identical programs compile once per session."""
+"""Test-wide settings: a persistent XLA compilation cache, and GPU-only tests skipped on CPU machines."""
 
 from __future__ import annotations
 
@@ -6,7 +6,17 @@ import os
 import tempfile
 
 import jax
+import pytest
 
 _CACHE = os.environ.get("MNSE_TEST_XLA_CACHE") or os.path.join(tempfile.gettempdir(), "mnse_jax_xla_cache")
 jax.config.update("jax_compilation_cache_dir", _CACHE)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if jax.default_backend() != "cpu":
+        return
+    skip = pytest.mark.skip(reason="needs an accelerator (jax.default_backend() is cpu)")
+    for item in items:
+        if "gpu" in item.keywords:
+            item.add_marker(skip)

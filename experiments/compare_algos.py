@@ -1,0 +1,98 @@
+"""Several algorithms on one environment, each with K vmapped seeds, in one process; JSON for the record.
+
+    python experiments/compare_algos.py --out results/ant_eap0.4 --env ant --actuator saturation --eap 0.4 \
+        --algos sac,mnse --seeds 3 --steps 1000000
+
+Writes under --out: `<algo>_metrics.jsonl` for each algorithm (copied from its run directory after the run) and
+`summary.json` (command, date, device, versions, config per algorithm, wall time, median env steps/s, and final
+evaluation return / next-state entropy per seed with rliable-style aggregates). Extra `key=value` arguments after
+`--` go to every run's TrainConfig (e.g. `-- learning_starts=5000`).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import platform
+import shutil
+import sys
+import time
+from pathlib import Path
+
+import jax
+import numpy as np
+
+from mnse_jax.cli import parse_args
+from mnse_jax.metrics import read_metrics
+from mnse_jax.run import run
+from mnse_jax.stats import summarize
+
+
+def final_values(records: list[dict], key: str) -> list[float]:
+    evals = [r for r in records if key in r]
+    if not evals:
+        return []
+    return np.atleast_1d(np.asarray(evals[-1][key], dtype=float)).tolist()
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, required=True)
+    parser.add_argument("--env", default="ant")
+    parser.add_argument("--actuator", default="default")
+    parser.add_argument("--eap", type=float, default=1.0)
+    parser.add_argument("--algos", default="sac,mnse")
+    parser.add_argument("--seeds", type=int, default=3)
+    parser.add_argument("--steps", type=int, default=1_000_000)
+    parser.add_argument("overrides", nargs="*", help="extra key=value TrainConfig overrides")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    summary: dict = {
+        "command": " ".join(sys.argv),
+        "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+        "device": str(jax.devices()[0].device_kind),
+        "versions": {"jax": jax.__version__, "python": platform.python_version()},
+        "runs": {},
+    }
+    for algo in args.algos.split(","):
+        config = parse_args(
+            [
+                f"env={args.env}",
+                f"actuator={args.actuator}",
+                f"eap={args.eap}",
+                f"algo={algo}",
+                f"seeds={args.seeds}",
+                f"total_steps={args.steps}",
+                "progress=false",
+                f"checkpoint_every={10 * args.steps}",
+                *args.overrides,
+            ]
+        )
+        run_dir = Path("/tmp") / f"compare_{args.env}_{algo}"
+        shutil.rmtree(run_dir, ignore_errors=True)
+        start = time.perf_counter()
+        run(config, run_dir=run_dir)
+        wall = time.perf_counter() - start
+        records = read_metrics(run_dir / "metrics.jsonl")
+        shutil.copy(run_dir / "metrics.jsonl", args.out / f"{algo}_metrics.jsonl")
+        returns = final_values(records, "eval/episode_return")
+        entropy = final_values(records, "eval/next_state_entropy")
+        sps = [r["env_steps_per_s"] for r in records[1:]]
+        summary["runs"][algo] = {
+            "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(config).items()},
+            "wall_s": wall,
+            "first_chunk_s": records[0]["time_s"],
+            "aggregate_env_steps_per_s_median": float(np.median(sps)) if sps else None,
+            "env_steps_per_seed": records[-1]["env_steps"],
+            "final_eval_return": returns,
+            "final_eval_return_summary": summarize(returns) if len(returns) > 1 else None,
+            "final_next_state_entropy": entropy,
+            "final_redundant_fraction": final_values(records, "eval/redundant_fraction"),
+        }
+        (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
+        brief = {k: v for k, v in summary["runs"][algo].items() if k != "config"}
+        print(algo, json.dumps(brief), flush=True)
+
+
+if __name__ == "__main__":
+    main()
