@@ -77,7 +77,7 @@ def run_ours(out: Path, steps: int, eval_every: int, seed: int) -> dict:
         progress=False,
         **MATCHED,
     )
-    run_dir = Path("/tmp/ours_ant_sac")
+    run_dir = out / "ours"  # metrics.jsonl streams here, so a time-out keeps the finished chunks
     shutil.rmtree(run_dir, ignore_errors=True)
     start = time.perf_counter()
     run(config, run_dir=run_dir)

@@ -11,7 +11,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
-ALGOS = ("sac", "mnse")
+ALGOS = ("sac", "mnse", "td3", "noveld", "minred", "ppo")
 BACKENDS = ("mjx", "generalized", "positional", "spring")
 ACTIVATIONS = ("relu", "tanh", "silu", "elu")
 
@@ -37,8 +37,11 @@ class TrainConfig:
     solver_iterations: int | None = _f(None, "MuJoCo solver iterations; null keeps Brax's per-env setting")
     ls_iterations: int | None = _f(None, "MuJoCo line-search iterations; null keeps Brax's per-env setting")
     # --- run
-    algo: str = _f("sac", "algorithm: sac, mnse")
-    preset: str = _f("fast", "hyper-parameter preset applied before the other keys: fast, paper, smoke")
+    algo: str = _f("sac", "algorithm: sac, mnse, td3, noveld, minred, ppo")
+    preset: str = _f(
+        "fast",
+        "hyper-parameter preset applied before the other keys: fast, paper, smoke, td3_paper, ppo_paper, ppo_mjx",
+    )
     seed: int = _f(0, "random seed of the first run; run i of `seeds` uses seed + i")
     seeds: int = _f(1, "independent seeds trained together in one program (vmapped)")
     num_envs: int = _f(128, "environments stepped in parallel per seed")
@@ -75,9 +78,35 @@ class TrainConfig:
     theta_estimator: str = _f("paper", "theta gradient: paper (Eq. 13) or score (full score of pi(a|s))")
     theta_baseline: str = _f("none", "variance reduction of the theta gradient: none or mean (batch baseline)")
     gap_reward: bool = _f(False, "Eq. 9 reading: add alpha * log p_inv(e|s,s') to the reward")
+    # --- TD3 / NovelD / MinRed (algo=td3, noveld, minred; docs/baselines.md)
+    exploration_noise: float = _f(0.1, "TD3: std of the Gaussian noise added to the actor's action")
+    target_noise: float = _f(0.2, "TD3: std of the target-policy smoothing noise")
+    target_noise_clip: float = _f(0.5, "TD3: the smoothing noise is clipped to [-clip, clip]")
+    policy_delay: int = _f(2, "TD3: critic updates per actor and target update")
+    bonus_coef: float = _f(0.05, "NovelD/MinRed: intrinsic reward coefficient (paper's search: 5e-3 to 5e-1)")
+    bonus_lr: float = _f(3e-4, "NovelD predictor / MinRed action model learning rate (Adam)")
+    bonus_hidden: tuple[int, ...] = _f((256, 256), "hidden widths: NovelD networks, MinRed action model")
+    novelty_alpha: float = _f(0.5, "NovelD: alpha of the bonus max(n(s') - alpha n(s), 0)")
+    novelty_embed: int = _f(64, "NovelD: output width of the random target and the predictor")
+    novelty_normalize: bool = _f(True, "NovelD: divide the bonus by a running mean of the novelty n(s')")
+    minred_importance: bool = _f(False, "MinRed: weight the action model fit by pi/mu, clipped to [1e-4, 10]")
     # --- diagnostics
     nse_states: int = _f(8, "start states of the next-state entropy estimate (fixed for the whole run)")
     nse_samples: int = _f(256, "policy samples per start state for the kNN next-state entropy estimate")
+    # --- PPO (algo=ppo; docs/ppo.md). PPO also uses gamma, hidden, activation, normalize_obs and reward_scale.
+    ppo_unroll_length: int = _f(32, "PPO: rollout steps per environment between updates (SB3 n_steps)")
+    ppo_minibatches: int = _f(8, "PPO: minibatches per epoch; num_envs * ppo_unroll_length must divide evenly")
+    ppo_epochs: int = _f(4, "PPO: passes over each rollout (SB3 n_epochs)")
+    ppo_lr: float = _f(3e-4, "PPO: learning rate of the policy and value networks (one Adam)")
+    ppo_clip: float = _f(0.2, "PPO: clip range epsilon of the probability ratio")
+    ppo_value_clip: float | None = _f(None, "PPO: clip of the value change per update (PPO2); null = unclipped")
+    ppo_gae_lambda: float = _f(0.95, "PPO: lambda of the generalized advantage estimate")
+    ppo_entropy_coef: float = _f(0.0, "PPO: coefficient of the entropy bonus")
+    ppo_value_coef: float = _f(0.5, "PPO: coefficient of the value loss")
+    ppo_max_grad_norm: float = _f(0.5, "PPO: global gradient-norm clip")
+    ppo_log_std_init: float = _f(0.0, "PPO: initial log standard deviation of the Gaussian policy")
+    ppo_normalize_reward: bool = _f(True, "PPO: divide rewards by the running std of the discounted return")
+    ppo_normalize_advantage: bool = _f(True, "PPO: standardize advantages within each minibatch")
 
     def __post_init__(self) -> None:
         validate(self)
@@ -102,12 +131,17 @@ class TrainConfig:
 
     @property
     def steps_per_chunk(self) -> int:
-        """Vector steps in one compiled training chunk."""
+        """Vector steps in one compiled training chunk (whole PPO rollouts for algo=ppo)."""
+        if self.algo == "ppo":
+            rollout = self.ppo_unroll_length
+            return rollout * max(1, math.ceil(self.log_every / (self.num_envs * rollout)))
         return max(1, math.ceil(self.log_every / self.num_envs))
 
     @property
     def prefill_steps(self) -> int:
-        """Vector steps of random actions before learning starts."""
+        """Vector steps of random actions before learning starts (none for on-policy PPO)."""
+        if self.algo == "ppo":
+            return 0
         return math.ceil(self.learning_starts / self.num_envs)
 
     @property
@@ -175,6 +209,75 @@ PRESETS: dict[str, dict[str, Any]] = {
         "checkpoint_every": 4_000,
         "episode_length": 100,
     },
+    # RL Baselines3 Zoo's TD3 for MuJoCo (SB3 defaults, learning starts 1e4, noise 0.1); it sets algo=td3.
+    "td3_paper": {
+        "algo": "td3",
+        "num_envs": 1,
+        "batch_size": 256,
+        "buffer_size": 1_000_000,
+        "learning_starts": 10_000,
+        "updates_per_step": 1.0,
+        "actor_lr": 1e-3,
+        "critic_lr": 1e-3,
+        "tau": 0.005,
+        "gamma": 0.99,
+        "activation": "relu",
+        "hidden": (400, 300),
+        "normalize_obs": False,
+        "exploration_noise": 0.1,
+        "target_noise": 0.2,
+        "target_noise_clip": 0.5,
+        "policy_delay": 2,
+        "log_every": 5_000,
+    },
+    # --- PPO. RL Baselines3 Zoo's Ant-v3 PPO (SB3 defaults + VecNormalize; docs/ppo.md); it sets algo=ppo.
+    "ppo_paper": {
+        "algo": "ppo",
+        "num_envs": 1,
+        "ppo_unroll_length": 2048,
+        "ppo_minibatches": 32,
+        "ppo_epochs": 10,
+        "ppo_lr": 3e-4,
+        "ppo_clip": 0.2,
+        "ppo_value_clip": None,
+        "ppo_gae_lambda": 0.95,
+        "ppo_entropy_coef": 0.0,
+        "ppo_value_coef": 0.5,
+        "ppo_max_grad_norm": 0.5,
+        "ppo_log_std_init": 0.0,
+        "ppo_normalize_reward": True,
+        "gamma": 0.99,
+        "hidden": (64, 64),
+        "activation": "tanh",
+        "normalize_obs": True,
+        "log_every": 10_240,
+        "eval_every": 51_200,
+        "checkpoint_every": 102_400,
+    },
+    # Massively parallel MJX PPO in the spirit of Brax's Ant settings: thousands of envs, short rollouts.
+    "ppo_mjx": {
+        "algo": "ppo",
+        "num_envs": 4096,
+        "ppo_unroll_length": 16,
+        "ppo_minibatches": 8,
+        "ppo_epochs": 4,
+        "ppo_lr": 3e-4,
+        "ppo_clip": 0.3,
+        "ppo_gae_lambda": 0.95,
+        "ppo_entropy_coef": 1e-2,
+        "ppo_max_grad_norm": 1.0,
+        "ppo_log_std_init": -0.5,
+        "ppo_normalize_reward": False,
+        "reward_scale": 10.0,
+        "gamma": 0.97,
+        "hidden": (256, 256, 256),
+        "activation": "silu",
+        "normalize_obs": True,
+        "total_steps": 50_000_000,
+        "log_every": 655_360,
+        "eval_every": 3_276_800,
+        "checkpoint_every": 6_553_600,
+    },
 }
 
 
@@ -237,14 +340,41 @@ def validate(c: TrainConfig) -> None:
         raise ConfigError(f"gamma={c.gamma!r} is out of range; allowed: 0 <= gamma <= 1")
     if not 0.0 < c.tau <= 1.0:
         raise ConfigError(f"tau={c.tau!r} is out of range; allowed: 0 < tau <= 1")
-    for name in ("hidden", "inverse_hidden"):
+    for name in ("hidden", "inverse_hidden", "bonus_hidden"):
         widths = getattr(c, name)
         if not widths or any(int(h) <= 0 for h in widths):
             raise ConfigError(f"{name}={list(widths)!r} is invalid; allowed: a non-empty list of positive widths")
+    # --- TD3 / NovelD / MinRed
+    for name in ("exploration_noise", "target_noise", "target_noise_clip", "bonus_coef", "novelty_alpha"):
+        _positive(name, getattr(c, name), zero_ok=True)
+    for name in ("policy_delay", "novelty_embed", "bonus_lr"):
+        _positive(name, getattr(c, name))
+    if c.preset in ("paper", "td3_paper") and (c.preset == "td3_paper") != (c.algo == "td3"):
+        raise ConfigError(
+            f"preset={c.preset!r} does not fit algo={c.algo!r}; "
+            "allowed: td3_paper only with td3, paper not with td3"
+        )
     if c.nse_samples < 4:
         raise ConfigError(f"nse_samples={c.nse_samples!r} is out of range; allowed: >= 4 (kNN with k=3)")
+    # --- PPO
+    for name in ("ppo_unroll_length", "ppo_minibatches", "ppo_epochs", "ppo_lr", "ppo_clip", "ppo_max_grad_norm"):
+        _positive(name, getattr(c, name))
+    for name in ("ppo_entropy_coef", "ppo_value_coef"):
+        _positive(name, getattr(c, name), zero_ok=True)
+    if c.ppo_value_clip is not None:
+        _positive("ppo_value_clip", c.ppo_value_clip)
+    if not 0.0 <= c.ppo_gae_lambda <= 1.0:
+        raise ConfigError(f"ppo_gae_lambda={c.ppo_gae_lambda!r} is out of range; allowed: 0 <= ppo_gae_lambda <= 1")
+    if c.preset.startswith("ppo_") and c.algo != "ppo":
+        raise ConfigError(f"preset={c.preset!r} does not fit algo={c.algo!r}; allowed: the ppo_* presets only with ppo")
+    rollout = c.num_envs * c.ppo_unroll_length
+    if c.algo == "ppo" and rollout % c.ppo_minibatches:
+        raise ConfigError(
+            f"ppo_minibatches={c.ppo_minibatches!r} does not divide num_envs * ppo_unroll_length = {rollout}; "
+            "allowed: a divisor"
+        )
     ups = c.num_envs * c.updates_per_step
-    if abs(ups - round(ups)) > 1e-9 or round(ups) < 1:
+    if c.algo != "ppo" and (abs(ups - round(ups)) > 1e-9 or round(ups) < 1):
         raise ConfigError(
             f"updates_per_step={c.updates_per_step!r} with num_envs={c.num_envs} gives {ups:g} updates per "
             "vector step; allowed: num_envs * updates_per_step a positive integer"

@@ -72,8 +72,8 @@ def _mean_over_finished(total: jax.Array, count: jax.Array) -> jax.Array:
     return jnp.where(count > 0, total / jnp.maximum(count, 1), jnp.nan)
 
 
-def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env | None = None) -> Trainer:
-    """Build the environment, the agent and the pure training functions for `config`."""
+def make_envs(config: TrainConfig, *, env: Env | None = None, eval_env: Env | None = None) -> tuple[Env, Env]:
+    """The auto-resetting training env and the evaluation env (no auto-reset) of `config`, unless given."""
     env_kwargs: dict[str, Any] = dict(
         actuator=config.actuator,
         eap=config.eap,
@@ -84,6 +84,92 @@ def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env |
     )
     env = env or make_env(config.env, **env_kwargs)
     eval_env = eval_env or make_env(config.env, auto_reset=False, **env_kwargs)
+    return env, eval_env
+
+
+def make_evaluate(
+    config: TrainConfig, eval_env: Env, agent: Agent, norm: Callable[[normalization.RunningStats, jax.Array], jax.Array]
+) -> Callable[[Any], Metrics]:
+    """`evaluate(state)`: deterministic returns and the next-state entropy, for any algorithm's train state.
+
+    `state` needs `agent`, `obs_stats`, `eval_key` and `env_steps`; `norm(stats, raw obs)` is what the policy sees.
+    """
+
+    def next_state_entropy(state: Any) -> jax.Array:
+        """kNN estimate of H(S_t+1 | S_t = s, pi) (Definition 4.1), averaged over fixed start states s."""
+        probe_key, sample_key = jax.random.split(jax.random.fold_in(state.eval_key, 7))
+        starts = jax.vmap(eval_env.reset)(jax.random.split(probe_key, config.nse_states))  # same every call
+
+        def one_start(start: State, key: jax.Array) -> jax.Array:
+            tiled = jax.tree.map(lambda x: jnp.broadcast_to(x, (config.nse_samples, *x.shape)), start)
+            action, _ = agent.act(state.agent, norm(state.obs_stats, tiled.obs), key)
+            nxt = jax.vmap(eval_env.step)(tiled, action)
+            return knn_entropy(nxt.obs, k=3, min_dist=1e-6)
+
+        keys = jax.random.split(jax.random.fold_in(sample_key, state.env_steps), config.nse_states)
+        return jnp.mean(jax.vmap(one_start)(starts, keys))
+
+    def evaluate(state: Any) -> Metrics:
+        eval_keys = jax.random.split(jax.random.fold_in(state.eval_key, state.env_steps), config.eval_episodes)
+        env_state = jax.vmap(eval_env.reset)(eval_keys)
+
+        def body(carry: tuple[State, jax.Array, jax.Array], _: None) -> tuple[Any, jax.Array]:
+            env_state, alive, total = carry
+            action = agent.mode(state.agent, norm(state.obs_stats, env_state.obs))
+            nxt = jax.vmap(eval_env.step)(env_state, action)
+            total = total + alive * nxt.reward
+            redundant = jnp.sum(alive * nxt.info["redundant_fraction"])
+            return (nxt, alive * (1.0 - nxt.done), total), jnp.stack([redundant, jnp.sum(alive)])
+
+        alive = jnp.ones((config.eval_episodes,))
+        (_, _, total), per_step = jax.lax.scan(
+            body, (env_state, alive, jnp.zeros_like(alive)), None, length=config.episode_length
+        )
+        counts = jnp.sum(per_step, axis=0)
+        return {
+            "eval/episode_return": jnp.mean(total),
+            "eval/episode_return_std": jnp.std(total),
+            "eval/episode_length": counts[1] / config.eval_episodes,
+            "eval/redundant_fraction": counts[0] / jnp.maximum(counts[1], 1.0),
+            "eval/next_state_entropy": next_state_entropy(state),
+        }
+
+    return evaluate
+
+
+def summarize_chunk(state: Any, metrics: Metrics) -> Metrics:
+    """Per-chunk means of per-step metrics; the return over the episodes that finished in the chunk; counters."""
+    finished = jnp.sum(metrics.pop("finished_episodes"))
+    summary = {k: jnp.mean(v) for k, v in metrics.items() if k != "finished_return"}
+    summary["train/episode_return"] = _mean_over_finished(jnp.sum(metrics["finished_return"]), finished)
+    summary["train/episodes"] = finished
+    summary["env_steps"] = state.env_steps
+    summary["updates"] = state.updates
+    return summary
+
+
+def scan_chunks(
+    state: PyTree,
+    train_chunk: Callable[[PyTree], tuple[PyTree, Metrics]],
+    evaluate: Callable[[PyTree], Metrics],
+    num_chunks: int,
+) -> tuple[PyTree, Metrics]:
+    """Every chunk followed by an evaluation, under one scan: metrics stacked over chunks."""
+
+    def chunk_and_eval(state: PyTree, _: jax.Array) -> tuple[PyTree, Metrics]:
+        state, metrics = train_chunk(state)
+        return state, {**metrics, **evaluate(state)}
+
+    return jax.lax.scan(chunk_and_eval, state, jnp.arange(num_chunks))
+
+
+def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env | None = None) -> Trainer:
+    """Build the environment, the agent and the pure training functions for `config`."""
+    if config.algo == "ppo":  # on-policy: its own rollout/epoch program, the same Trainer interface
+        from mnse_jax.ppo import make_ppo_trainer
+
+        return make_ppo_trainer(config, env=env, eval_env=eval_env)
+    env, eval_env = make_envs(config, env=env, eval_env=eval_env)
     obs_size, act_size = spec(env)
     agent = make_agent(config, obs_size, act_size)
     n_envs = config.num_envs
@@ -187,60 +273,12 @@ def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env |
             return state, {**env_metrics, **update_metrics}
 
         state, metrics = jax.lax.scan(body, state, None, length=config.steps_per_chunk)
-        finished = jnp.sum(metrics.pop("finished_episodes"))
-        summary = {k: jnp.mean(v) for k, v in metrics.items() if k != "finished_return"}
-        summary["train/episode_return"] = _mean_over_finished(jnp.sum(metrics["finished_return"]), finished)
-        summary["train/episodes"] = finished
-        summary["env_steps"] = state.env_steps
-        summary["updates"] = state.updates
-        return state, summary
+        return state, summarize_chunk(state, metrics)
 
-    def next_state_entropy(state: TrainState) -> jax.Array:
-        """kNN estimate of H(S_t+1 | S_t = s, pi) (Definition 4.1), averaged over fixed start states s."""
-        probe_key, sample_key = jax.random.split(jax.random.fold_in(state.eval_key, 7))
-        starts = jax.vmap(eval_env.reset)(jax.random.split(probe_key, config.nse_states))  # same every call
-
-        def one_start(start: State, key: jax.Array) -> jax.Array:
-            tiled = jax.tree.map(lambda x: jnp.broadcast_to(x, (config.nse_samples, *x.shape)), start)
-            action, _ = agent.act(state.agent, norm(state.obs_stats, tiled.obs), key)
-            nxt = jax.vmap(eval_env.step)(tiled, action)
-            return knn_entropy(nxt.obs, k=3, min_dist=1e-6)
-
-        keys = jax.random.split(jax.random.fold_in(sample_key, state.env_steps), config.nse_states)
-        return jnp.mean(jax.vmap(one_start)(starts, keys))
-
-    def evaluate(state: TrainState) -> Metrics:
-        eval_keys = jax.random.split(jax.random.fold_in(state.eval_key, state.env_steps), config.eval_episodes)
-        env_state = jax.vmap(eval_env.reset)(eval_keys)
-
-        def body(carry: tuple[State, jax.Array, jax.Array], _: None) -> tuple[Any, jax.Array]:
-            env_state, alive, total = carry
-            action = agent.mode(state.agent, norm(state.obs_stats, env_state.obs))
-            nxt = jax.vmap(eval_env.step)(env_state, action)
-            total = total + alive * nxt.reward
-            redundant = jnp.sum(alive * nxt.info["redundant_fraction"])
-            return (nxt, alive * (1.0 - nxt.done), total), jnp.stack([redundant, jnp.sum(alive)])
-
-        alive = jnp.ones((config.eval_episodes,))
-        (_, _, total), per_step = jax.lax.scan(
-            body, (env_state, alive, jnp.zeros_like(alive)), None, length=config.episode_length
-        )
-        counts = jnp.sum(per_step, axis=0)
-        return {
-            "eval/episode_return": jnp.mean(total),
-            "eval/episode_return_std": jnp.std(total),
-            "eval/episode_length": counts[1] / config.eval_episodes,
-            "eval/redundant_fraction": counts[0] / jnp.maximum(counts[1], 1.0),
-            "eval/next_state_entropy": next_state_entropy(state),
-        }
+    evaluate = make_evaluate(config, eval_env, agent, norm)
 
     def train(key: jax.Array) -> tuple[TrainState, Metrics]:
-        def chunk_and_eval(state: TrainState, index: jax.Array) -> tuple[TrainState, Metrics]:
-            state, metrics = train_chunk(state)
-            return state, {**metrics, **evaluate(state)}
-
-        state = prefill(init(key))
-        return jax.lax.scan(chunk_and_eval, state, jnp.arange(config.num_chunks))
+        return scan_chunks(prefill(init(key)), train_chunk, evaluate, config.num_chunks)
 
     return Trainer(
         config=config,

@@ -51,8 +51,10 @@ class SACParts:
     """(policy params, obs, key) -> (squashed sample in (-1, 1), its log density)."""
 
 
-def make_sac_parts(config: TrainConfig, obs_size: int, act_size: int) -> SACParts:
-    """Build SAC's networks, optimizers and update step for the given sizes."""
+def make_sac_parts(
+    config: TrainConfig, obs_size: int, act_size: int, *, soft_target: bool = True
+) -> SACParts:
+    """Build SAC's networks, optimizers and update step for the given sizes (`soft_target`: losses/sac.py)."""
     policy_net = GaussianPolicy(act_size, tuple(config.hidden), config.activation)
     q_net = TwinQ(tuple(config.hidden), config.activation)
     policy_tx = optax.adam(config.actor_lr)
@@ -64,6 +66,7 @@ def make_sac_parts(config: TrainConfig, obs_size: int, act_size: int) -> SACPart
         gamma=config.gamma,
         reward_scale=config.reward_scale,
         target_entropy=config.target_entropy_for(act_size),
+        soft_target=soft_target,
     )
     critic_step = gradient_update(losses.critic, q_tx)
     actor_step = gradient_update(losses.actor, policy_tx)

@@ -2,6 +2,7 @@
 
 `action_fn` maps the policy's squashed sample to the environment action: the identity for SAC, the action map
 f_theta for MNSE (whose entropy term is then the inner policy's log-density, as the paper's Algorithm 1 asks).
+`soft_target=False` drops the entropy term from the critic target (MinRed puts its own bonus in the reward).
 """
 
 from __future__ import annotations
@@ -32,8 +33,12 @@ def make_sac_losses(
     gamma: float,
     reward_scale: float,
     target_entropy: float,
+    soft_target: bool = True,
 ) -> SACLosses:
-    """Critic, actor and temperature losses; each is `loss(params_being_trained, ...) -> (loss, aux)`."""
+    """Critic, actor and temperature losses; each is `loss(params_being_trained, ...) -> (loss, aux)`.
+
+    With `soft_target=False` the critic target is r + gamma d min Q'(s', a'), without -alpha log pi(a'|s').
+    """
 
     def critic_loss(
         q_params: PyTree,
@@ -49,7 +54,7 @@ def make_sac_losses(
         loc, scale = policy_apply(policy_params, batch.next_obs)
         e_next, log_prob_next = sample_and_log_prob(loc, scale, key)  # (B, A), (B,)
         q_next = jnp.min(q_apply(target_q_params, batch.next_obs, action_fn(e_next)), axis=0)  # (B,)
-        soft_value = q_next - alpha * log_prob_next
+        soft_value = q_next - alpha * log_prob_next if soft_target else q_next
         target = jax.lax.stop_gradient(reward_scale * batch.reward + gamma * batch.discount * soft_value)
         loss = 0.5 * jnp.sum(jnp.mean((q - target) ** 2, axis=-1))
         return loss, {"q_mean": jnp.mean(q), "target_mean": jnp.mean(target)}
