@@ -3,7 +3,7 @@
     python experiments/compare_algos.py --out results/ant_eap0.4 --env ant --actuator saturation --eap 0.4 \
         --algos sac,mnse --seeds 3 --steps 1000000
 
-Writes under --out: `<algo>_metrics.jsonl` for each algorithm (copied from its run directory after the run) and
+Writes under --out: `<algo>/` run directories (metrics.jsonl streamed as chunks finish) and
 `summary.json` (command, date, device, versions, config per algorithm, wall time, median env steps/s, and final
 evaluation return / next-state entropy per seed with rliable-style aggregates). Extra `key=value` arguments after
 `--` go to every run's TrainConfig (e.g. `-- learning_starts=5000`).
@@ -68,13 +68,12 @@ def main() -> None:
                 *args.overrides,
             ]
         )
-        run_dir = Path("/tmp") / f"compare_{args.env}_{algo}"
+        run_dir = args.out / algo  # metrics.jsonl streams here, so a time-out keeps the finished chunks
         shutil.rmtree(run_dir, ignore_errors=True)
         start = time.perf_counter()
         run(config, run_dir=run_dir)
         wall = time.perf_counter() - start
         records = read_metrics(run_dir / "metrics.jsonl")
-        shutil.copy(run_dir / "metrics.jsonl", args.out / f"{algo}_metrics.jsonl")
         returns = final_values(records, "eval/episode_return")
         entropy = final_values(records, "eval/next_state_entropy")
         sps = [r["env_steps_per_s"] for r in records[1:]]

@@ -203,6 +203,7 @@ PRESETS: dict[str, dict[str, Any]] = {
         "critic_lr": 1e-3,
         "alpha_lr": 1e-3,
         "hidden": (64, 64),
+        "inverse_hidden": (64, 64),
         "total_steps": 12_000,
         "log_every": 2_000,
         "eval_every": 4_000,
@@ -254,7 +255,8 @@ PRESETS: dict[str, dict[str, Any]] = {
         "eval_every": 51_200,
         "checkpoint_every": 102_400,
     },
-    # Massively parallel MJX PPO in the spirit of Brax's Ant settings: thousands of envs, short rollouts.
+    # Massively parallel MJX PPO in the spirit of Brax's Ant settings: thousands of envs, short rollouts, with
+    # VecNormalize-style reward scaling (Brax's reward_scaling=10 unnormalized starved the policy; docs/ppo.md).
     "ppo_mjx": {
         "algo": "ppo",
         "num_envs": 4096,
@@ -265,10 +267,10 @@ PRESETS: dict[str, dict[str, Any]] = {
         "ppo_clip": 0.3,
         "ppo_gae_lambda": 0.95,
         "ppo_entropy_coef": 1e-2,
-        "ppo_max_grad_norm": 1.0,
+        "ppo_max_grad_norm": 0.5,
         "ppo_log_std_init": -0.5,
-        "ppo_normalize_reward": False,
-        "reward_scale": 10.0,
+        "ppo_normalize_reward": True,
+        "reward_scale": 1.0,
         "gamma": 0.97,
         "hidden": (256, 256, 256),
         "activation": "silu",
@@ -351,8 +353,7 @@ def validate(c: TrainConfig) -> None:
         _positive(name, getattr(c, name))
     if c.preset in ("paper", "td3_paper") and (c.preset == "td3_paper") != (c.algo == "td3"):
         raise ConfigError(
-            f"preset={c.preset!r} does not fit algo={c.algo!r}; "
-            "allowed: td3_paper only with td3, paper not with td3"
+            f"preset={c.preset!r} does not fit algo={c.algo!r}; allowed: td3_paper only with td3, paper not with td3"
         )
     if c.nse_samples < 4:
         raise ConfigError(f"nse_samples={c.nse_samples!r} is out of range; allowed: >= 4 (kNN with k=3)")

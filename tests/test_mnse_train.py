@@ -55,8 +55,16 @@ def test_mnse_reaches_higher_next_state_entropy_than_sac(onestep_runs):
 
 def test_mnse_diagnostics_are_logged(onestep_runs):
     _, _, metrics = onestep_runs["mnse"]
-    for key in ("gap_term", "inv_accuracy", "inv_nll", "slope_min", "slope_max", "entropy", "inner_redundant_fraction",
-                "eval/next_state_entropy"):
+    for key in (
+        "gap_term",
+        "inv_accuracy",
+        "inv_nll",
+        "slope_min",
+        "slope_max",
+        "entropy",
+        "inner_redundant_fraction",
+        "eval/next_state_entropy",
+    ):
         assert key in metrics, key
     assert np.all(np.asarray(metrics["gap_term"]) <= 0.0)
     assert np.all(np.asarray(metrics["slope_min"]) <= 1.0) and np.all(np.asarray(metrics["slope_max"]) >= 1.0)
@@ -65,8 +73,19 @@ def test_mnse_diagnostics_are_logged(onestep_runs):
 
 def test_mnse_resume_equals_uninterrupted_and_seeds_vmap(tmp_path):
     config = TrainConfig.from_preset(
-        "smoke", algo="mnse", env="onestep", actuator="deadzone", eap=0.4, num_envs=8, hidden=(32, 32),
-        inverse_hidden=(32, 32), total_steps=1_600, learning_starts=400, log_every=400, seeds=2, progress=False,
+        "smoke",
+        algo="mnse",
+        env="onestep",
+        actuator="deadzone",
+        eap=0.4,
+        num_envs=8,
+        hidden=(32, 32),
+        inverse_hidden=(32, 32),
+        total_steps=1_600,
+        learning_starts=400,
+        log_every=400,
+        seeds=2,
+        progress=False,
     )
     full = run(config, run_dir=tmp_path / "full")
     run(config, run_dir=tmp_path / "split", max_chunks=1)
@@ -78,10 +97,27 @@ def test_mnse_resume_equals_uninterrupted_and_seeds_vmap(tmp_path):
 
 def test_cli_runs_mnse_on_a_tiny_environment(tmp_path):
     proc = subprocess.run(
-        [sys.executable, "-m", "mnse_jax.train", "algo=mnse", "env=pointmass", "preset=smoke", "actuator=deadzone",
-         "eap=0.5", "total_steps=1200", "learning_starts=400", "log_every=400", "num_envs=8", "hidden=[32,32]",
-         "inverse_hidden=[32,32]", f"run_dir={tmp_path / 'r'}", "progress=false"],
-        capture_output=True, text=True, timeout=600,
+        [
+            sys.executable,
+            "-m",
+            "mnse_jax.train",
+            "algo=mnse",
+            "env=pointmass",
+            "preset=smoke",
+            "actuator=deadzone",
+            "eap=0.5",
+            "total_steps=1200",
+            "learning_starts=400",
+            "log_every=400",
+            "num_envs=8",
+            "hidden=[32,32]",
+            "inverse_hidden=[32,32]",
+            f"run_dir={tmp_path / 'r'}",
+            "progress=false",
+        ],
+        capture_output=True,
+        text=True,
+        timeout=600,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "final eval return" in proc.stdout

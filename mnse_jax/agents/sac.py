@@ -51,9 +51,7 @@ class SACParts:
     """(policy params, obs, key) -> (squashed sample in (-1, 1), its log density)."""
 
 
-def make_sac_parts(
-    config: TrainConfig, obs_size: int, act_size: int, *, soft_target: bool = True
-) -> SACParts:
+def make_sac_parts(config: TrainConfig, obs_size: int, act_size: int, *, soft_target: bool = True) -> SACParts:
     """Build SAC's networks, optimizers and update step for the given sizes (`soft_target`: losses/sac.py)."""
     policy_net = GaussianPolicy(act_size, tuple(config.hidden), config.activation)
     q_net = TwinQ(tuple(config.hidden), config.activation)

@@ -1,0 +1,122 @@
+"""Intrinsic rewards for SAC as pure functions: NovelD (Zhang et al. 2021) and MinRed (Baram et al. 2021).
+
+NovelD: a fixed random target network phi and a trained predictor phi_hat on observations; the novelty is
+n(s) = ||phi_hat(s) - phi(s)||_2 (it shrinks where the predictor has been trained) and the bonus of a
+transition is max(n(s') - alpha n(s), 0): reward for crossing from explored into less explored states.
+
+MinRed: an action model q(a | s, s') (a Gaussian) fit by maximum likelihood on replay; the bonus of a stored
+transition is g = log q(a | s, s') - log pi(a~ | s) with a~ a fresh sample of the current policy, an estimate
+of -H(A | S', s) + H(A | s) = I(A; S' | s): actions that leave distinguishable next states are rewarded.
+docs/baselines.md says where these differ from the original papers and code.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+from mnse_jax.inverse_dynamics import masked_mean
+from mnse_jax.types import Metrics, PyTree
+
+ApplyFn = Callable[..., jax.Array]
+IMPORTANCE_CLIP = (1e-4, 10.0)  # MinRed's clipping of pi / behaviour (the authors' code)
+
+
+# --- NovelD
+
+
+def novelty(predictor_apply: ApplyFn, predictor: PyTree, target_embedding: jax.Array, obs: jax.Array) -> jax.Array:
+    """n(s) = ||phi_hat(s) - phi(s)||_2 for a batch. obs (B, obs_dim), target_embedding (B, k) -> (B,)."""
+    diff = predictor_apply(predictor, obs) - jax.lax.stop_gradient(target_embedding)
+    return jnp.sqrt(jnp.sum(diff**2, axis=-1) + 1e-12)  # the epsilon keeps the gradient finite at n = 0
+
+
+def noveld_bonus(novelty_obs: jax.Array, novelty_next: jax.Array, alpha: float) -> jax.Array:
+    """max(n(s') - alpha n(s), 0), elementwise. (B,)."""
+    return jnp.maximum(novelty_next - alpha * novelty_obs, 0.0)
+
+
+def predictor_loss(
+    predictor: PyTree,
+    predictor_apply: ApplyFn,
+    target_embedding: jax.Array,
+    obs: jax.Array,
+    mask: jax.Array | None = None,
+) -> tuple[jax.Array, Metrics]:
+    """Distillation loss E ||phi_hat(s) - phi(s)||^2 (masked mean over the batch); the target is fixed."""
+    n = novelty(predictor_apply, predictor, target_embedding, obs)  # (B,)
+    return masked_mean(n**2, mask), {"novelty_mean": masked_mean(n, mask)}
+
+
+@struct.dataclass
+class RunningMean:
+    """Exponential moving average with bias correction (as Adam's): `value` is the mean of what was seen."""
+
+    total: jax.Array  # () sum of rate-weighted values
+    weight: jax.Array  # () sum of the weights, 1 - (1 - rate)^k after k updates
+
+    @property
+    def value(self) -> jax.Array:
+        return jnp.where(self.weight > 0, self.total / jnp.where(self.weight > 0, self.weight, 1.0), 1.0)
+
+
+def running_mean_init() -> RunningMean:
+    """Nothing seen yet: `value` is 1, so dividing by it is the identity."""
+    return RunningMean(jnp.zeros(()), jnp.zeros(()))
+
+
+def running_mean_update(stats: RunningMean, x: jax.Array, rate: float) -> RunningMean:
+    """Fold the scalar `x` in with weight `rate`."""
+    return RunningMean((1.0 - rate) * stats.total + rate * x, (1.0 - rate) * stats.weight + rate)
+
+
+# --- MinRed
+
+
+def gaussian_log_prob(loc: jax.Array, scale: jax.Array, x: jax.Array) -> jax.Array:
+    """log N(x; loc, diag(scale^2)), summed over the last axis. (...,)."""
+    z = (x - loc) / scale
+    return jnp.sum(-0.5 * z**2 - jnp.log(scale) - 0.5 * jnp.log(2.0 * jnp.pi), axis=-1)
+
+
+def action_model_log_prob(
+    model_apply: ApplyFn, params: PyTree, obs: jax.Array, next_obs: jax.Array, action: jax.Array
+) -> jax.Array:
+    """log q(a | s, s') of a Gaussian model `model_apply(params, obs, next_obs) -> (loc, scale)`. (B,)."""
+    loc, scale = model_apply(params, obs, next_obs)
+    return gaussian_log_prob(loc, scale, action)
+
+
+def action_model_loss(
+    params: PyTree,
+    model_apply: ApplyFn,
+    obs: jax.Array,
+    next_obs: jax.Array,
+    action: jax.Array,
+    mask: jax.Array | None = None,
+    weights: jax.Array | None = None,
+) -> tuple[jax.Array, Metrics]:
+    """Weighted negative log-likelihood -sum(m w log q) / sum(m w) of the stored actions. (scalar, aux).
+
+    `mask` (B,) drops transitions (e.g. ones ending in an auto-reset observation); their rows may hold any
+    garbage, NaN included: they are zeroed before the network sees them, so loss and gradient ignore them.
+    `weights` (B,) are importance weights (self-normalized by the weighted mean).
+    """
+    keep = jnp.ones(action.shape[:1], bool) if mask is None else jnp.asarray(mask) != 0
+    clean = lambda x: jnp.where(keep[:, None], x, 0.0)
+    log_q = action_model_log_prob(model_apply, params, clean(obs), clean(next_obs), clean(action))
+    w = keep.astype(log_q.dtype) if weights is None else jnp.where(keep, weights, 0.0)
+    return -masked_mean(log_q, w), {"action_model_log_prob": masked_mean(log_q, keep)}
+
+
+def importance_weights(log_pi: jax.Array, log_behaviour: jax.Array) -> jax.Array:
+    """pi(a|s) / mu(a|s) of stored actions under the current policy, clipped to [1e-4, 10]. (B,)."""
+    return jnp.clip(jnp.exp(log_pi - log_behaviour), *IMPORTANCE_CLIP)
+
+
+def minred_bonus(log_q: jax.Array, log_pi_fresh: jax.Array) -> jax.Array:
+    """g = log q(a | s, s') - log pi(a~ | s), without gradient. (B,)."""
+    return jax.lax.stop_gradient(log_q - log_pi_fresh)

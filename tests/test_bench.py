@@ -1,0 +1,125 @@
+"""The throughput benchmark script: its bookkeeping (ratios, targets, budget, timing) on hand-made numbers,
+and its CPU-sized variant end to end (no timing assertions)."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "bench_throughput.py"
+
+
+def load_bench():
+    spec = importlib.util.spec_from_file_location("bench_throughput", SCRIPT)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules["bench_throughput"] = module
+    spec.loader.exec_module(module)
+    return module
+
+
+bench_lib = load_bench()
+
+
+def test_summarize_ratios_and_targets_from_hand_numbers():
+    sections = {
+        "train": {
+            "sac/128/0.25": {"env_steps_per_s": 30_000.0},
+            "mnse/128/0.25": {"env_steps_per_s": 25_000.0},
+            "brax/128/0.25": {"env_steps_per_s": 10_000.0},
+            "sac/1024/1": {"env_steps_per_s": 4_000.0},
+            "mnse/1024/1": {"env_steps_per_s": 3_600.0},
+            "brax/1024/1": {"skipped": "budget"},
+        },
+        "seeds": {
+            "sac/seeds1": {"env_steps_per_s": 30_000.0},
+            "sac/seeds16": {"env_steps_per_s": 180_000.0},
+            "mnse/seeds1": {"env_steps_per_s": 25_000.0},
+            "mnse/seeds16": {"env_steps_per_s": 100_000.0},
+        },
+        "compile": {"sac/ant": {"startup_s": 31.5}, "mnse/ant": {"startup_s": 12.0}},
+    }
+    s = bench_lib.summarize(sections)
+    assert s["ours_over_brax"]["sac/128/0.25"] == pytest.approx(3.0)
+    assert s["ours_over_brax"]["mnse/128/0.25"] == pytest.approx(2.5)
+    assert s["ours_over_brax"]["sac/1024/1"] is None  # Brax skipped there
+    assert s["mnse_time_over_sac"]["128/0.25"] == pytest.approx(1.2)
+    assert s["mnse_time_over_sac"]["1024/1"] == pytest.approx(4000 / 3600)
+    assert s["seeds_speedup"]["sac/seeds16"] == pytest.approx(6.0)
+    assert s["seeds_speedup"]["mnse/seeds16"] == pytest.approx(4.0)
+    t = s["targets"]
+    assert t["sac_over_brax>=2.5 (min over settings)"] == {"value": pytest.approx(3.0), "met": True}
+    assert t["mnse_time_over_sac<=1.15 (max over settings)"]["met"] is False  # 1.2 at 128 envs
+    assert t["seeds16_speedup>=5 (min over algos)"] == {"value": pytest.approx(4.0), "met": False}
+    assert t["sac_startup_to_first_eval_s<30"] == {"value": 31.5, "met": False}
+    empty = bench_lib.summarize({})
+    assert all(v == {"value": None, "met": None} for v in empty["targets"].values())
+
+
+def test_timed_runs_warmup_then_repeats_and_threads_the_carry():
+    calls = []
+    carry, times = bench_lib.timed(lambda c: calls.append(c) or c + 1, 0, repeats=3, warmup=2)
+    assert calls == [0, 1, 2, 3, 4] and carry == 5
+    assert len(times) == 3 and all(t >= 0 for t in times)
+
+
+def test_parse_quick_defaults_flags_win_and_bad_sections_raise():
+    quick = bench_lib.parse(["--quick"])
+    assert quick.train_env == "pointmass" and quick.hidden == bench_lib.QUICK["hidden"]
+    full = bench_lib.parse(["--repeats", "7", "--ratios", "1.0"])
+    assert full.repeats == 7 and full.ratios == "1.0" and full.train_env == "ant"
+    assert full.buffer_size == 1_000_000 and full.batch_size == 256 and full.budget_s == 480.0
+    with pytest.raises(ValueError, match="--sections"):
+        bench_lib.parse(["--sections", "physics,warp"])
+
+
+def test_run_cases_records_errors_and_skips_what_no_longer_fits(tmp_path):
+    args = bench_lib.parse(["--quick", "--budget-s", "0.3"])
+    bench = bench_lib.Bench(args, tmp_path / "b.json", {"meta": {}, "sections": {}})
+
+    def slow():
+        time.sleep(0.2)
+        return {"env_steps_per_s": 1.0}
+
+    def broken():
+        raise RuntimeError("no such env")
+
+    cases = [("b", broken), ("a", slow), ("c", slow), ("d", slow)]
+    bench_lib.run_cases(bench, "physics", cases)
+    got = json.loads((tmp_path / "b.json").read_text())["sections"]["physics"]
+    assert got["a"]["env_steps_per_s"] == 1.0 and got["a"]["case_wall_s"] >= 0.2
+    assert "RuntimeError: no such env" in got["b"]["error"]
+    # After "a" (0.2 s) the estimate is 0.2 s: "c" would end past 0.3 s, so it and "d" are skipped.
+    assert "budget" in got["c"]["skipped"] and "budget" in got["d"]["skipped"]
+
+
+@pytest.mark.slow
+def test_quick_benchmark_writes_every_section(tmp_path, capsys):
+    """The CPU variant end to end: pointmass, SAC, no Brax, no MJX; keys only, never timings."""
+    out = tmp_path / "bench"
+    argv = ["--quick", "--skip-brax", "--algos", "sac", "--physics-num-envs", "16", "--seeds", "1"]
+    results = bench_lib.main([*argv, "--update-seeds", "2", "--out", str(out)])
+    written = json.loads((out / bench_lib.JSON_NAME).read_text())
+    assert written["sections"].keys() == set(bench_lib.SECTIONS)
+    assert written["summary"] == json.loads(json.dumps(results["summary"]))
+    meta = written["meta"]
+    assert {"command", "date", "device", "versions", "git", "section_s", "elapsed_s"} <= meta.keys()
+    assert meta["section_s"].keys() == set(bench_lib.SECTIONS) and meta["versions"]["jax"]
+    s = written["sections"]
+    assert s["physics"]["pointmass/16"]["env_steps_per_s"] > 0
+    update = s["update"]["sac/seeds2"]
+    assert update["seeds"] == 2 and update["ms_per_update"] > 0 and update["updates_per_call"] == 5
+    train = s["train"]["sac/8/0.25"]
+    assert train["env_steps_per_s"] > 0 and train["updates_per_chunk"] == train["env_steps_per_chunk"] // 4
+    assert s["seeds"]["sac/seeds1"]["reused_from"] == "train/sac/8/0.25"
+    comp = s["compile"]["sac/pointmass"]
+    assert comp["compile_s_by_program"].keys() == {"init", "prefill", "chunk", "evaluate"}
+    assert comp["to_first_eval_s"] >= comp["startup_s"] > 0
+    assert "device_memory" in comp  # None on CPU
+    assert set(written["summary"]["targets"]) == set(bench_lib.summarize({})["targets"])
+    table = capsys.readouterr().out
+    assert "env steps/s" in table and "sac/8/0.25" in table and "targets:" in table
