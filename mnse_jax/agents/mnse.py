@@ -47,12 +47,14 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
     theta_tx = optax.adam(config.theta_lr)
     inverse_tx = optax.adam(config.inverse_lr)
 
-    def inv_loss(params, obs, next_obs, e):
+    def inv_loss(params: PyTree, obs: jax.Array, next_obs: jax.Array, e: jax.Array) -> tuple[jax.Array, Metrics]:
         return inverse_dynamics_loss(params, inverse_net.apply, obs, next_obs, e)
 
     inverse_step = gradient_update(inv_loss, inverse_tx)
 
-    def th_loss(theta, a, log_pinv, policy_params, obs):
+    def th_loss(
+        theta: jax.Array, a: jax.Array, log_pinv: jax.Array, policy_params: PyTree, obs: jax.Array
+    ) -> tuple[jax.Array, Metrics]:
         def log_pi_inner(e: jax.Array) -> jax.Array:
             loc, scale = sac.policy_net.apply(policy_params, obs)
             return log_prob(loc, scale, jnp.arctanh(jnp.clip(e, -1 + 1e-6, 1 - 1e-6)))
