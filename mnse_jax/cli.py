@@ -16,6 +16,7 @@ from omegaconf.errors import OmegaConfBaseException
 from mnse_jax.config import PRESETS, ConfigError, TrainConfig
 
 FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
+RESUMABLE = frozenset({"resume", "total_steps", "progress"})  # what `run` takes from the command line on resume
 
 
 def _type_name(tp: Any) -> str:
@@ -66,6 +67,13 @@ def _split(arg: str) -> tuple[str, str]:
 def parse_args(argv: list[str]) -> TrainConfig:
     """Build a validated `TrainConfig` from `key=value` strings."""
     pairs = [_split(a) for a in argv]
+    if any(k == "resume" for k, _ in pairs):
+        extra = [f"{k}={v}" for k, v in pairs if k not in RESUMABLE]
+        if extra:
+            raise ConfigError(
+                f"resume continues the saved configuration; {' '.join(extra)} cannot change it "
+                f"(allowed with resume: {', '.join(sorted(RESUMABLE))})"
+            )
     preset = next((v for k, v in reversed(pairs) if k == "preset"), "fast")
     if preset not in PRESETS:
         raise ConfigError(f"preset={preset!r} is not allowed; allowed: {', '.join(PRESETS)}")

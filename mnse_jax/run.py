@@ -19,7 +19,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from mnse_jax.checkpoint import Checkpointer
-from mnse_jax.config import TrainConfig
+from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.interrupt import GracefulInterrupt
 from mnse_jax.metrics import MetricsWriter, drop_records_after, read_metrics
 from mnse_jax.trainer import Trainer, TrainState, make_trainer
@@ -52,6 +52,26 @@ def load_config(run_dir: Path) -> TrainConfig:
         raise FileNotFoundError(f"resume={str(run_dir)!r} has no {CONFIG_FILE}; allowed: a run directory")
     loaded = OmegaConf.merge(OmegaConf.structured(TrainConfig), OmegaConf.load(path))
     return OmegaConf.to_object(loaded)  # type: ignore[return-value]
+
+
+def resumed_config(saved: TrainConfig, given: TrainConfig, resume_dir: Path) -> TrainConfig:
+    """The saved configuration, with the new `total_steps` and `progress`.
+
+    The replay capacity is part of the saved state, so it is kept: a run extended on resume keeps the buffer it
+    was started with (capacity = min(buffer_size, total steps) of the original run).
+    """
+    config = saved.replace(
+        total_steps=given.total_steps,
+        progress=given.progress,
+        resume=str(resume_dir),
+        buffer_size=saved.buffer_capacity,
+    )
+    if config.buffer_capacity != saved.buffer_capacity:
+        raise ConfigError(
+            f"total_steps={given.total_steps} would shrink the saved run's replay buffer; allowed: total_steps >= "
+            f"{saved.buffer_capacity} with resume={str(resume_dir)!r}"
+        )
+    return config
 
 
 def seed_keys(config: TrainConfig) -> jax.Array:
@@ -117,12 +137,10 @@ def run(
     """
     resume_dir = Path(config.resume) if config.resume else None
     if resume_dir is not None:
-        saved = load_config(resume_dir)
-        config = saved.replace(total_steps=config.total_steps, progress=config.progress, resume=str(resume_dir))
+        config = resumed_config(load_config(resume_dir), config, resume_dir)
         run_dir = resume_dir
     run_dir = Path(run_dir or config.run_dir or default_run_dir(config))
     run_dir.mkdir(parents=True, exist_ok=True)
-    save_config(config.replace(resume=None), run_dir / CONFIG_FILE)
     trainer = trainer or make_trainer(config)
     fns = compile_trainer(trainer)
     seeds = config.seeds
@@ -131,10 +149,16 @@ def run(
     if resume_dir is not None and ckpt.latest_step() is not None:
         abstract = jax.eval_shape(jax.vmap(trainer.init), seed_keys(config))
         start_chunk = int(ckpt.latest_step())
-        state = ckpt.restore(start_chunk, abstract)
+        try:
+            state = ckpt.restore(start_chunk, abstract)
+        except ValueError as err:
+            raise ConfigError(
+                f"resume={str(resume_dir)!r}: its checkpoint does not fit its config.yaml ({err})"
+            ) from err
         drop_records_after(run_dir / METRICS_FILE, key="chunk", value=start_chunk)
     else:
         state = fns.prefill(commit(fns.init(seed_keys(config))))
+    save_config(config.replace(resume=None), run_dir / CONFIG_FILE)  # only once the state is known to fit it
     env_steps = (config.prefill_steps + start_chunk * config.steps_per_chunk) * config.num_envs
     bar = _progress(config, env_steps)
     interrupted = False

@@ -51,6 +51,16 @@ def test_resume_equals_uninterrupted_run(tmp_path):
     )
 
 
+def test_resume_can_extend_a_run_and_keeps_its_buffer(tmp_path):
+    config = tiny(total_steps=1_600)
+    run(config, run_dir=tmp_path / "r")
+    longer = run(config.replace(resume=str(tmp_path / "r"), total_steps=2_400))
+    assert longer.chunks_done == tiny(total_steps=2_400).num_chunks
+    assert longer.state.buffer.data.obs.shape[1] == config.buffer_capacity  # (seeds, capacity, obs): the saved one
+    records = read_metrics(tmp_path / "r" / "metrics.jsonl")
+    assert [r["chunk"] for r in records] == list(range(1, longer.chunks_done + 1))
+
+
 def test_run_directory_contents(tmp_path):
     result = run(tiny(), run_dir=tmp_path / "r")
     names = {p.name for p in result.run_dir.iterdir()}
@@ -128,6 +138,11 @@ def test_cli_help_lists_every_key(tmp_path):
 def test_resume_of_missing_directory_is_one_line_error(tmp_path):
     proc = cli(f"resume={tmp_path / 'nothing'}", cwd=tmp_path)
     assert proc.returncode == 2 and "has no config.yaml" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_resume_rejects_keys_that_would_change_the_run(tmp_path):
+    proc = cli(f"resume={tmp_path}", "eap=0.5", cwd=tmp_path)
+    assert proc.returncode == 2 and "eap=0.5 cannot change it" in proc.stderr and "Traceback" not in proc.stderr
 
 
 def test_metrics_lines_are_json(tmp_path):
