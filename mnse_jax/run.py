@@ -140,6 +140,10 @@ def run(
         config = resumed_config(load_config(resume_dir), config, resume_dir)
         run_dir = resume_dir
     run_dir = Path(run_dir or config.run_dir or default_run_dir(config))
+    if resume_dir is None and (run_dir / METRICS_FILE).exists():
+        raise ConfigError(
+            f"run_dir={str(run_dir)!r} already holds a run; allowed: resume={str(run_dir)!r} or a new run_dir"
+        )
     run_dir.mkdir(parents=True, exist_ok=True)
     trainer = trainer or make_trainer(config)
     fns = compile_trainer(trainer)
@@ -156,7 +160,8 @@ def run(
                 f"resume={str(resume_dir)!r}: its checkpoint does not fit its config.yaml ({err})"
             ) from err
         drop_records_after(run_dir / METRICS_FILE, key="chunk", value=start_chunk)
-    else:
+    else:  # a new run, or a resumed one that never reached its first checkpoint
+        drop_records_after(run_dir / METRICS_FILE, key="chunk", value=0)
         state = fns.prefill(commit(fns.init(seed_keys(config))))
     save_config(config.replace(resume=None), run_dir / CONFIG_FILE)  # only once the state is known to fit it
     env_steps = (config.prefill_steps + start_chunk * config.steps_per_chunk) * config.num_envs

@@ -11,7 +11,7 @@ import jax
 import numpy as np
 import pytest
 
-from mnse_jax.config import TrainConfig
+from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.metrics import read_metrics
 from mnse_jax.run import run
 
@@ -138,6 +138,13 @@ def test_cli_help_lists_every_key(tmp_path):
 def test_resume_of_missing_directory_is_one_line_error(tmp_path):
     proc = cli(f"resume={tmp_path / 'nothing'}", cwd=tmp_path)
     assert proc.returncode == 2 and "has no config.yaml" in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_existing_run_dir_is_not_overwritten(tmp_path):
+    config = tiny(total_steps=800)
+    run(config, run_dir=tmp_path / "r")
+    with pytest.raises(ConfigError, match="already holds a run"):
+        run(config, run_dir=tmp_path / "r")
 
 
 def test_resume_rejects_keys_that_would_change_the_run(tmp_path):
