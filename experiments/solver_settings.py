@@ -12,20 +12,11 @@ chosen on evidence. A setting is `default` or `<iterations>x<ls_iterations>`.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
-import time
 from pathlib import Path
 
-import jax
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from compare_algos import final_values
-
-from mnse_jax.cli import parse_args
-from mnse_jax.metrics import read_metrics
-from mnse_jax.run import run
+from compare_algos import header, record, train_and_summarize
 
 
 def solver_overrides(setting: str) -> list[str]:
@@ -45,41 +36,19 @@ def main() -> None:
     parser.add_argument("overrides", nargs="*", help="extra key=value TrainConfig overrides")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    summary: dict = {
-        "command": " ".join(sys.argv),
-        "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
-        "device": str(jax.devices()[0].device_kind),
-        "jax": jax.__version__,
-        "runs": {},
-    }
+    summary = header()
     for env in args.envs.split(","):
         for setting in args.settings.split(","):
-            name = f"{env}_{setting}"
-            config = parse_args(
-                [
-                    f"env={env}",
-                    "actuator=none",
-                    f"seeds={args.seeds}",
-                    f"total_steps={args.steps}",
-                    "progress=false",
-                    f"checkpoint_every={10 * args.steps}",
-                    *solver_overrides(setting),
-                    *args.overrides,
-                ]
-            )
-            start = time.perf_counter()
-            run(config, run_dir=args.out / name)
-            records = read_metrics(args.out / name / "metrics.jsonl")
-            sps = [r["env_steps_per_s"] for r in records[1:]]
-            summary["runs"][name] = {
-                "env": env,
-                "setting": setting,
-                "wall_s": time.perf_counter() - start,
-                "aggregate_env_steps_per_s_median": float(np.median(sps)) if sps else None,
-                "final_eval_return": final_values(records, "eval/episode_return"),
-            }
-            (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
-            print(name, json.dumps(summary["runs"][name]), flush=True)
+            keys = [
+                f"env={env}",
+                "actuator=none",
+                f"seeds={args.seeds}",
+                f"total_steps={args.steps}",
+                f"checkpoint_every={10 * args.steps}",
+                *solver_overrides(setting),
+            ]
+            result = train_and_summarize([*keys, *args.overrides], args.out / f"{env}_{setting}")
+            record(summary, f"{env}_{setting}", {"env": env, "setting": setting, **result}, args.out)
 
 
 if __name__ == "__main__":
