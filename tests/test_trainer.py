@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -126,3 +128,20 @@ def test_redundant_fraction_reported_under_actuator(actuator):
     _, m = jax.jit(make_trainer(config).train)(jax.random.PRNGKey(0))
     frac = float(m["redundant_fraction"][-1])
     assert 0.2 < frac <= 1.0  # far from 0: with eap 0.3, 70% of a uniform action range is redundant
+
+
+def test_compiled_chunk_writes_the_buffer_in_place():
+    """In the optimized program every buffer-sized value is a scatter into the (aliased) input: no full copy."""
+    config = tiny(buffer_size=2_345, total_steps=4_000)
+    trainer = make_trainer(config)
+    abstract = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
+    hlo = jax.jit(trainer.train_chunk, donate_argnums=0).lower(abstract).compile().as_text()
+    capacity = config.buffer_capacity
+    assert capacity == 2_345
+    # "%name = f32[2345,6]{1,0} opcode(...)": the opcode of every instruction whose result has the buffer's rows.
+    pattern = re.compile(rf"= \w+\[{capacity}[,\]]\S* ([\w-]+)\(")
+    producers = {m.group(1) for m in map(pattern.search, hlo.splitlines()) if m}
+    assert "scatter" in producers
+    # fusions here are XLA's wrapped scatters; a roll or concatenate-based insert (or a copy) would show up.
+    assert producers <= {"scatter", "fusion", "get-tuple-element", "parameter", "tuple", "bitcast"}, producers
+    assert "input_output_alias" in hlo
