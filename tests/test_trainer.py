@@ -139,9 +139,10 @@ def test_compiled_chunk_writes_the_buffer_in_place():
     capacity = config.buffer_capacity
     assert capacity == 2_345
     # "%name = f32[2345,6]{1,0} opcode(...)": the opcode of every instruction whose result has the buffer's rows.
-    pattern = re.compile(rf"= \w+\[{capacity}[,\]]\S* ([\w-]+)\(")
-    producers = {m.group(1) for m in map(pattern.search, hlo.splitlines()) if m}
+    pattern = re.compile(rf"%([\w.-]+) = \w+\[{capacity}[,\]]\S* ([\w-]+)\(")
+    found = [m.groups() for m in map(pattern.search, hlo.splitlines()) if m]
+    producers = {op if op != "fusion" or "scatter" in name else f"fusion:{name}" for name, op in found}
     assert "scatter" in producers
-    # fusions here are XLA's wrapped scatters; a roll or concatenate-based insert (or a copy) would show up.
+    # Only (wrapped) scatters write buffer-sized values; a roll, concatenate or copy-based insert would show up.
     assert producers <= {"scatter", "fusion", "get-tuple-element", "parameter", "tuple", "bitcast"}, producers
     assert "input_output_alias" in hlo
