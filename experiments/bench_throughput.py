@@ -266,7 +266,7 @@ def base_config(a: argparse.Namespace, env: str, **kw: Any) -> TrainConfig:
         batch_size=a.batch_size,
         buffer_size=a.buffer_size,
         episode_length=a.episode_length,
-        total_steps=max(a.buffer_size, 10_000),
+        total_steps=max(a.buffer_size, 20_000),  # above the fast preset's 10k learning starts
         progress=False,
     )
     return TrainConfig.from_preset("fast", env=env, **{**sizes, **kw})

@@ -271,3 +271,8 @@ def validate(c: TrainConfig) -> None:
             f"updates_per_step={c.updates_per_step!r} with num_envs={c.num_envs} gives {ups:g} updates per "
             "vector step; allowed: num_envs * updates_per_step a positive integer"
         )
+    if c.algo != "ppo" and c.learning_starts >= c.total_steps:
+        raise ConfigError(
+            f"learning_starts={c.learning_starts} leaves no training within total_steps={c.total_steps}; "
+            "allowed: learning_starts < total_steps"
+        )

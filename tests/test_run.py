@@ -156,3 +156,8 @@ def test_metrics_lines_are_json(tmp_path):
     result = run(tiny(total_steps=800), run_dir=tmp_path / "m")
     for line in (result.run_dir / "metrics.jsonl").read_text().splitlines():
         json.loads(line)
+
+
+def test_cli_rejects_a_run_that_would_never_train(tmp_path):
+    proc = cli("preset=paper", "total_steps=50000", cwd=tmp_path)  # the paper preset starts learning at 1e5
+    assert proc.returncode == 2 and "learning_starts=100000 leaves no training" in proc.stderr

@@ -1,5 +1,13 @@
 """Environments for MNSE: nonlinear actuators, auto-reset with final_obs, toy envs and a registry."""
 
+import contextlib
+import io
+
+# mujoco.mjx prints "Failed to import warp" on import when its optional Warp backend is absent; we use the JAX
+# backend, so keep that line out of every command's output.
+with contextlib.redirect_stdout(io.StringIO()):
+    import mujoco.mjx  # noqa: F401
+
 from mnse_jax.envs.actuators import (
     ACTUATORS,
     ActuatorWrapper,
