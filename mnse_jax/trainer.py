@@ -60,7 +60,7 @@ class Trainer:
     evaluate: Callable[[TrainState], Metrics]
     """Deterministic policy on `eval_episodes` fresh episodes."""
     train: Callable[[jax.Array], tuple[TrainState, Metrics]]
-    """The whole run: init, prefill, every chunk; metrics stacked over chunks."""
+    """The whole run: init, prefill, every chunk, each followed by an evaluation; metrics stacked over chunks."""
 
 
 def _strong(tree: PyTree) -> PyTree:
