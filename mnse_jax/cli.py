@@ -74,7 +74,7 @@ def parse_args(argv: list[str]) -> TrainConfig:
                 f"resume continues the saved configuration; {' '.join(extra)} cannot change it "
                 f"(allowed with resume: {', '.join(sorted(RESUMABLE))})"
             )
-    preset = next((v for k, v in reversed(pairs) if k == "preset"), "fast")
+    preset = next((v for k, v in reversed(pairs) if k == "preset"), FIELDS["preset"].default)
     if preset not in PRESETS:
         raise ConfigError(f"preset={preset!r} is not allowed; allowed: {', '.join(PRESETS)}")
     cfg = OmegaConf.structured(TrainConfig)

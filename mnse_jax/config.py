@@ -156,10 +156,14 @@ class TrainConfig:
     def chunk_env_steps(self) -> int:
         return self.steps_per_chunk * self.num_envs
 
+    def env_steps_after(self, chunks: int) -> int:
+        """Environment steps per seed once the prefill and `chunks` training chunks have run."""
+        return (self.prefill_steps + chunks * self.steps_per_chunk) * self.num_envs
+
     @property
     def total_env_steps(self) -> int:
         """Environment steps actually run per seed (total_steps rounded up to whole chunks)."""
-        return (self.prefill_steps + self.num_chunks * self.steps_per_chunk) * self.num_envs
+        return self.env_steps_after(self.num_chunks)
 
     @property
     def chunks_per_eval(self) -> int:

@@ -72,6 +72,15 @@ class TwinQ(nn.Module):
         return critics(self.hidden, 1, self.activation)(x)[..., 0]  # (n_critics, ...)
 
 
+def init_actor_critic(
+    policy_net: nn.Module, q_net: nn.Module, key: jax.Array, obs_size: int, act_size: int
+) -> tuple[dict, dict]:
+    """Parameters of an actor (obs -> ...) and of critics ((obs, action) -> ...), from one key."""
+    policy_key, q_key = jax.random.split(key)
+    obs = jnp.zeros((1, obs_size))
+    return policy_net.init(policy_key, obs), q_net.init(q_key, obs, jnp.zeros((1, act_size)))
+
+
 def sample_pre_tanh(loc: jax.Array, scale: jax.Array, key: jax.Array) -> jax.Array:
     """Reparameterized sample u = loc + scale * eps of the Gaussian before the tanh."""
     return loc + scale * jax.random.normal(key, loc.shape, loc.dtype)

@@ -164,8 +164,7 @@ def run(
         drop_records_after(run_dir / METRICS_FILE, key="chunk", value=0)
         state = fns.prefill(commit(fns.init(seed_keys(config))))
     save_config(config.replace(resume=None), run_dir / CONFIG_FILE)  # only once the state is known to fit it
-    env_steps = (config.prefill_steps + start_chunk * config.steps_per_chunk) * config.num_envs
-    bar = _progress(config, env_steps)
+    bar = _progress(config, config.env_steps_after(start_chunk))
     interrupted = False
     chunks_done = saved_chunk = start_chunk
     with MetricsWriter(run_dir / METRICS_FILE) as writer, GracefulInterrupt() as stop:
@@ -176,7 +175,7 @@ def run(
             state, metrics = fns.chunk(state)
             record = {"chunk": chunk + 1, **_host(metrics, seeds)}
             now = time.perf_counter()
-            record["env_steps"] = (config.prefill_steps + (chunk + 1) * config.steps_per_chunk) * config.num_envs
+            record["env_steps"] = config.env_steps_after(chunk + 1)
             record["env_steps_per_s"] = config.chunk_env_steps * seeds / (now - last_time)
             record["time_s"] = now - start_time
             last = chunk + 1 == config.num_chunks

@@ -16,7 +16,7 @@ from flax import struct
 
 from mnse_jax.config import TrainConfig
 from mnse_jax.losses.sac import ActionFn, make_sac_losses
-from mnse_jax.networks import GaussianPolicy, TwinQ, mode, sample_and_log_prob
+from mnse_jax.networks import GaussianPolicy, TwinQ, init_actor_critic, mode, sample_and_log_prob
 from mnse_jax.types import Agent, Metrics, PyTree, Transition
 from mnse_jax.update import gradient_update, polyak
 
@@ -71,10 +71,7 @@ def make_sac_parts(config: TrainConfig, obs_size: int, act_size: int, *, soft_ta
     alpha_step = gradient_update(losses.alpha, alpha_tx)
 
     def init(key: jax.Array) -> SACState:
-        policy_key, q_key = jax.random.split(key)
-        obs = jnp.zeros((1, obs_size))
-        policy = policy_net.init(policy_key, obs)
-        q = q_net.init(q_key, obs, jnp.zeros((1, act_size)))
+        policy, q = init_actor_critic(policy_net, q_net, key, obs_size, act_size)
         log_alpha = jnp.asarray(jnp.log(config.init_alpha), jnp.float32)
         return SACState(
             policy=policy,

@@ -19,7 +19,7 @@ from flax import struct
 from mnse_jax.agents.sac import uniform_action
 from mnse_jax.config import TrainConfig
 from mnse_jax.losses.td3 import make_td3_losses
-from mnse_jax.networks import MLP, TwinQ
+from mnse_jax.networks import MLP, TwinQ, init_actor_critic
 from mnse_jax.types import Agent, Metrics, PyTree, Transition
 from mnse_jax.update import gradient_update, polyak
 
@@ -71,10 +71,7 @@ def make_td3(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
     actor_step = gradient_update(losses.actor, policy_tx)
 
     def init(key: jax.Array) -> TD3State:
-        policy_key, q_key = jax.random.split(key)
-        obs = jnp.zeros((1, obs_size))
-        policy = policy_net.init(policy_key, obs)
-        q = q_net.init(q_key, obs, jnp.zeros((1, act_size)))
+        policy, q = init_actor_critic(policy_net, q_net, key, obs_size, act_size)
         return TD3State(
             policy=policy,
             target_policy=policy,
