@@ -33,6 +33,8 @@ import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from bench_variants import pick, variant
+
 from mnse_jax.agents import make_agent
 from mnse_jax.config import TrainConfig
 from mnse_jax.envs import make as make_env
@@ -60,6 +62,8 @@ FULL: dict[str, Any] = dict(
     seeds_ratio=0.25,
     update_seeds="1,16",
     update_k=200,
+    update_variants="unroll4,cmdbuf_while,cmdbuf_none,unroll4_cmdbuf_while",
+    train_variants="auto",
     chunk_updates=2048,
     hidden="256,256",
     batch_size=256,
@@ -83,6 +87,8 @@ QUICK: dict[str, Any] = dict(
     seeds_ratio=0.25,
     update_seeds="1",
     update_k=5,
+    update_variants="unroll4,cmdbuf_none",
+    train_variants="unroll4",
     chunk_updates=16,
     hidden="32,32",
     batch_size=32,
@@ -149,10 +155,10 @@ def timed(fn: Callable[[Any], Any], carry: Any, repeats: int, warmup: int = 1) -
     return carry, times
 
 
-def compile_timed(jitted: Any, *args: Any) -> tuple[Any, float]:
-    """lower + compile of a jitted function for `args`; (executable, seconds)."""
+def compile_timed(jitted: Any, *args: Any, options: dict[str, Any] | None = None) -> tuple[Any, float]:
+    """lower + compile of a jitted function for `args` with XLA compiler `options`; (executable, seconds)."""
     t = time.perf_counter()
-    compiled = jitted.lower(*args).compile()
+    compiled = jitted.lower(*args).compile(compiler_options=options or None)
     return compiled, time.perf_counter() - t
 
 
@@ -258,6 +264,22 @@ def section_physics(bench: Bench) -> None:
 # --- one fused update ---------------------------------------------------------------------------------------
 
 
+def overrides(a: argparse.Namespace) -> dict[str, Any]:
+    """`--set KEY=VALUE` pairs, values read as Python literals where they parse as one."""
+    import ast
+
+    out = {}
+    for item in a.set or []:
+        key, sep, text = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set {item!r} is not KEY=VALUE")
+        try:
+            out[key] = ast.literal_eval(text)
+        except (ValueError, SyntaxError):
+            out[key] = text
+    return out
+
+
 def base_config(a: argparse.Namespace, env: str, **kw: Any) -> TrainConfig:
     hidden = tuple(ints(a.hidden))
     sizes = dict(
@@ -269,12 +291,13 @@ def base_config(a: argparse.Namespace, env: str, **kw: Any) -> TrainConfig:
         total_steps=max(a.buffer_size, 20_000),  # above the fast preset's 10k learning starts
         progress=False,
     )
-    return TrainConfig.from_preset("fast", env=env, **{**sizes, **kw})
+    return TrainConfig.from_preset("fast", env=env, **{**sizes, **overrides(a), **kw})
 
 
-def update_case(a: argparse.Namespace, algo: str, seeds: int) -> dict[str, Any]:
+def update_case(a: argparse.Namespace, algo: str, seeds: int, name: str = "base") -> dict[str, Any]:
     """`update_k` agent updates in a lax.scan on one fixed synthetic batch (no buffer, no physics)."""
-    config = base_config(a, a.train_env, algo=algo)
+    var = variant(name)
+    config = base_config(a, a.train_env, algo=algo, **var.config)
     obs_size, act_size = spec(make_env(a.train_env))
     agent, b = make_agent(config, obs_size, act_size), a.batch_size
 
@@ -298,12 +321,14 @@ def update_case(a: argparse.Namespace, algo: str, seeds: int) -> dict[str, Any]:
             s, metrics = agent.update(s, batch, k)
             return s, metrics["critic_loss"]
 
-        state, losses = jax.lax.scan(body, state, jax.random.split(key, a.update_k))
+        state, losses = jax.lax.scan(body, state, jax.random.split(key, a.update_k), unroll=config.update_unroll)
         return state, losses[-1]
 
     keys = jax.random.split(jax.random.PRNGKey(0), seeds)
     states, batches = jax.jit(jax.vmap(setup))(keys)
-    fn, compile_s = compile_timed(jax.jit(jax.vmap(k_updates), donate_argnums=0), states, batches, keys)
+    fn, compile_s = compile_timed(
+        jax.jit(jax.vmap(k_updates), donate_argnums=0), states, batches, keys, options=var.compiler_options
+    )
     _, times = timed(lambda s: fn(s, batches, keys)[0], states, a.repeats)
     ms = 1e3 * median(times) / a.update_k
     return {
@@ -311,6 +336,7 @@ def update_case(a: argparse.Namespace, algo: str, seeds: int) -> dict[str, Any]:
         "ms_per_update_per_seed": ms / seeds,
         "seeds": seeds,
         "updates_per_call": a.update_k,
+        "variant": name,
         "times_s": times,
         "compile_s": compile_s,
         "memory": program_memory(fn),
@@ -318,16 +344,31 @@ def update_case(a: argparse.Namespace, algo: str, seeds: int) -> dict[str, Any]:
 
 
 def section_update(bench: Bench) -> None:
+    """Every algo at every seed count, then the speed variants of the first algo (`<algo>/seeds<n>/<variant>`)."""
     a = bench.args
-    run_cases(
-        bench,
-        "update",
-        [
-            (f"{algo}/seeds{s}", lambda algo=algo, s=s: update_case(a, algo, s))
-            for s in ints(a.update_seeds)
-            for algo in words(a.algos)
-        ],
-    )
+    cases = [
+        (f"{algo}/seeds{s}", lambda algo=algo, s=s: update_case(a, algo, s))
+        for s in ints(a.update_seeds)
+        for algo in words(a.algos)
+    ]
+    first = words(a.algos)[0]
+    cases += [
+        (f"{first}/seeds{s}/{v}", lambda s=s, v=v: update_case(a, first, s, v))
+        for s in ints(a.update_seeds)
+        for v in words(a.update_variants)
+    ]
+    run_cases(bench, "update", cases)
+
+
+def train_variants(bench: Bench) -> list[str]:
+    """`--train-variants`: names, or `auto` = the update section's fastest variant if it beats base by 5 %."""
+    names = words(bench.args.train_variants)
+    if names != ["auto"]:
+        for v in names:
+            variant(v)  # unknown names fail here, before any case runs
+        return names
+    best = pick(bench.cases("update"), words(bench.args.algos)[0])
+    return [best] if best else []
 
 
 # --- training throughput ------------------------------------------------------------------------------------
@@ -361,12 +402,14 @@ def _init_key(config: TrainConfig) -> TrainConfig:
     return config.replace(updates_per_step=1.0, log_every=n, eval_every=n, checkpoint_every=n)
 
 
-def ours_case(a: argparse.Namespace, algo: str, n: int, ratio: float, seeds: int) -> dict[str, Any]:
+def ours_case(a: argparse.Namespace, algo: str, n: int, ratio: float, seeds: int, name: str = "base") -> dict:
     """Our compiled chunk (the program `mnse_jax.run` runs), vmapped over seeds, timed after a warm-up chunk.
 
     No prefill: each vector step stores its transitions before its updates sample: the buffer is never empty.
+    `name` is a speed variant (bench_variants.py): config overrides and XLA compiler options.
     """
-    config = train_config(a, algo, n, ratio, seeds)
+    var = variant(name)
+    config = train_config(a, algo, n, ratio, seeds).replace(**var.config)
     t = time.perf_counter()
     trainer = make_trainer(config)
     fns, keys, make_s = compile_trainer(trainer), seed_keys(config), time.perf_counter() - t
@@ -374,7 +417,7 @@ def ours_case(a: argparse.Namespace, algo: str, n: int, ratio: float, seeds: int
     if init_key not in INIT_CACHE:
         INIT_CACHE[init_key], init_compile_s = compile_timed(fns.init, keys)
     state = jax.block_until_ready(commit(INIT_CACHE[init_key](keys)))
-    chunk, chunk_compile_s = compile_timed(fns.chunk, state)
+    chunk, chunk_compile_s = compile_timed(fns.chunk, state, options=var.compiler_options)
     _, times = timed(lambda s: chunk(s)[0], state, a.repeats)
     updates = config.steps_per_chunk * config.updates_per_vector_step
     return {
@@ -382,6 +425,7 @@ def ours_case(a: argparse.Namespace, algo: str, n: int, ratio: float, seeds: int
         "ms_per_update": 1e3 * median(times) / updates,
         "times_s": times,
         "seeds": seeds,
+        "variant": name,
         "env_steps_per_chunk": config.chunk_env_steps,
         "updates_per_chunk": updates,
         "make_s": make_s,
@@ -476,7 +520,9 @@ def _brax_networks(hidden: tuple[int, ...]) -> Callable[..., Any]:
 
 
 def section_train(bench: Bench) -> None:
-    a, cases = bench.args, []
+    """Per setting: ours, Brax, then ours with each train variant (`<algo>+<variant>/<n>/<ratio>`)."""
+    a, cases, extra = bench.args, [], train_variants(bench)
+    bench.results["meta"]["train_variants"] = extra
     for n in ints(a.train_num_envs):
         for ratio in floats(a.ratios):
             cases += [
@@ -485,6 +531,11 @@ def section_train(bench: Bench) -> None:
             ]
             if not a.skip_brax:
                 cases.append((f"brax/{n}/{ratio:g}", lambda n=n, r=ratio: brax_case(a, n, r)))
+            cases += [
+                (f"{algo}+{v}/{n}/{ratio:g}", lambda algo=algo, n=n, r=ratio, v=v: ours_case(a, algo, n, r, 1, v))
+                for v in extra
+                for algo in words(a.algos)
+            ]
     run_cases(bench, "train", cases)
 
 
@@ -575,12 +626,18 @@ def summarize(sections: dict[str, Any]) -> dict[str, Any]:
         sections.get("train", {}),
         {"ours_over_brax": {}, "mnse_time_over_sac": {}, "seeds_speedup": {}},
     )
+    algos = sorted({name.split("/", 1)[0] for name in train} - {"brax"})  # sac, mnse, sac+<variant>, ...
     for setting in sorted({name.split("/", 1)[1] for name in train}):
-        for algo in ("sac", "mnse"):
+        for algo in algos:
             out["ours_over_brax"][f"{algo}/{setting}"] = div(
                 sps("train", f"{algo}/{setting}"), sps("train", f"brax/{setting}")
             )
         out["mnse_time_over_sac"][setting] = div(sps("train", f"sac/{setting}"), sps("train", f"mnse/{setting}"))
+        for v in {a.split("+", 1)[1] for a in algos if "+" in a}:  # each variant against base, per algo
+            for algo in ("sac", "mnse"):
+                out.setdefault("variant_speedup", {})[f"{algo}+{v}/{setting}"] = div(
+                    sps("train", f"{algo}+{v}/{setting}"), sps("train", f"{algo}/{setting}")
+                )
     for name in sections.get("seeds", {}):
         algo = name.split("/seeds")[0]
         out["seeds_speedup"][name] = div(sps("seeds", name), sps("seeds", f"{algo}/seeds1"))
@@ -651,6 +708,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--quick", action="store_true", help="tiny CPU variant on pointmass (defaults in QUICK)")
     p.add_argument("--sections", default=",".join(SECTIONS), help=f"comma list, run in order, of {SECTIONS}")
     p.add_argument("--skip-brax", action="store_true", help="no Brax SAC baseline in the train section")
+    p.add_argument("--set", action="append", metavar="KEY=VALUE", help="TrainConfig override for our programs")
     for name, value in FULL.items():
         kind = type(value) if not isinstance(value, str) else str
         p.add_argument(

@@ -3,9 +3,11 @@
     python experiments/compare_algos.py --out results/ant_eap0.4 --env ant --actuator saturation --eap 0.4 \
         --algos sac,mnse --seeds 3 --steps 1000000
 
-Writes under --out: `<algo>/` run directories (metrics.jsonl streamed as chunks finish) and
-`summary.json` (command, date, device, versions, config per algorithm, wall time, median env steps/s, and final
-evaluation return / next-state entropy per seed with rliable-style aggregates). Extra `key=value` arguments after
+`--eap 1.0,0.4` runs every algorithm at each value (names `<algo>_eap<eap>` then). Writes `summary.json` under
+--out (command, date, device, versions, XLA_FLAGS, config per run, wall time, median env steps/s, final evaluation
+return / next-state entropy per seed with rliable-style aggregates, and the evaluation curves per seed, so the JSON
+alone is enough to plot), and the run directories (metrics.jsonl streamed as chunks finish) under --runs-dir
+(default: --out). Extra `key=value` arguments after
 `--` go to every run's TrainConfig (e.g. `-- learning_starts=5000`).
 """
 
@@ -13,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import shutil
 import sys
@@ -42,6 +45,7 @@ def header() -> dict:
         "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
         "device": str(jax.devices()[0].device_kind),
         "versions": {"jax": jax.__version__, "python": platform.python_version()},
+        "xla_flags": os.environ.get("XLA_FLAGS"),
         "runs": {},
     }
 
@@ -66,7 +70,18 @@ def train_and_summarize(args: list[str], run_dir: Path) -> dict:
         "final_eval_return_summary": summarize(returns) if len(returns) > 1 else None,
         "final_next_state_entropy": final_values(records, "eval/next_state_entropy"),
         "final_redundant_fraction": final_values(records, "eval/redundant_fraction"),
+        "curves": curves(records),
     }
+
+
+def curves(records: list[dict]) -> dict[str, list]:
+    """Per evaluation: env steps per seed and, per key, the value of each seed."""
+    keys = ("eval/episode_return", "eval/next_state_entropy", "eval/redundant_fraction")
+    evals = [r for r in records if "eval/episode_return" in r]
+    out: dict[str, list] = {"env_steps": [r["env_steps"] for r in evals]}
+    for key in keys:
+        out[key] = [np.atleast_1d(np.asarray(r.get(key, np.nan), dtype=float)).tolist() for r in evals]
+    return out
 
 
 def record(summary: dict, name: str, result: dict, out: Path) -> None:
@@ -81,25 +96,30 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--env", default="ant")
     parser.add_argument("--actuator", default="default")
-    parser.add_argument("--eap", type=float, default=1.0)
+    parser.add_argument("--eap", default="1.0", help="one value or a comma list; each runs every algorithm")
+    parser.add_argument("--runs-dir", type=Path, default=None, help="where the run directories go (default --out)")
     parser.add_argument("--algos", default="sac,mnse")
     parser.add_argument("--seeds", type=int, default=3)
     parser.add_argument("--steps", type=int, default=1_000_000)
     parser.add_argument("overrides", nargs="*", help="extra key=value TrainConfig overrides")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
+    runs_dir = args.runs_dir or args.out
+    eaps = [float(e) for e in args.eap.split(",")]
     summary = header()
-    for algo in args.algos.split(","):
-        keys = [
-            f"env={args.env}",
-            f"actuator={args.actuator}",
-            f"eap={args.eap}",
-            f"algo={algo}",
-            f"seeds={args.seeds}",
-            f"total_steps={args.steps}",
-            f"checkpoint_every={10 * args.steps}",
-        ]
-        record(summary, algo, train_and_summarize([*keys, *args.overrides], args.out / algo), args.out)
+    for eap in eaps:
+        for algo in args.algos.split(","):
+            keys = [
+                f"env={args.env}",
+                f"actuator={args.actuator}",
+                f"eap={eap}",
+                f"algo={algo}",
+                f"seeds={args.seeds}",
+                f"total_steps={args.steps}",
+                f"checkpoint_every={10 * args.steps}",
+            ]
+            name = algo if len(eaps) == 1 else f"{algo}_eap{eap:g}"
+            record(summary, name, train_and_summarize([*keys, *args.overrides], runs_dir / name), args.out)
 
 
 if __name__ == "__main__":

@@ -60,6 +60,7 @@ class TrainConfig:
     buffer_size: int = _f(1_000_000, "replay capacity per seed (capped at total_steps)")
     learning_starts: int = _f(10_000, "environment steps of uniform random actions before updates begin")
     updates_per_step: float = _f(0.25, "gradient updates per environment step (x num_envs per vector step)")
+    update_unroll: int = _f(1, "updates per iteration of the compiled update loop (lax.scan unroll; same results)")
     gamma: float = _f(0.99, "discount factor")
     tau: float = _f(0.005, "Polyak coefficient of the target critics")
     actor_lr: float = _f(3e-4, "actor learning rate (Adam)")
@@ -215,6 +216,7 @@ def validate(c: TrainConfig) -> None:
         "checkpoint_every",
         "batch_size",
         "buffer_size",
+        "update_unroll",
     ):
         _positive(name, getattr(c, name))
     for name in ("learning_starts", "seed"):

@@ -252,7 +252,7 @@ def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env |
             return agent.update(agent_state, batch, loss_key)
 
         keys = jax.random.split(key, config.updates_per_vector_step)
-        agent_state, metrics = jax.lax.scan(one_update, state.agent, keys)
+        agent_state, metrics = jax.lax.scan(one_update, state.agent, keys, unroll=config.update_unroll)
         new_state = state.replace(agent=agent_state, updates=state.updates + config.updates_per_vector_step)
         return new_state, jax.tree.map(jnp.mean, metrics)
 
