@@ -1,4 +1,4 @@
-"""Figures from committed result folders (runs on the CPU; the GPU host needs no matplotlib).
+"""Figures from committed result folders (runs on the CPU, so the GPU host needs no matplotlib).
 
     python experiments/plot_results.py results/ant_sac_vs_brax      # ours vs Brax SAC learning curves
     python experiments/plot_results.py results/<compare_algos folder> # one curve per algorithm

@@ -60,6 +60,55 @@ def test_summarize_ratios_and_targets_from_hand_numbers():
     assert all(v == {"value": None, "met": None} for v in empty["targets"].values())
 
 
+def test_summarize_train_variants_against_base_and_brax():
+    sps = lambda v: {"env_steps_per_s": v}
+    base = {
+        "sac/128/0.25": sps(30_000.0),
+        "mnse/128/0.25": sps(25_000.0),
+        "brax/128/0.25": sps(10_000.0),
+        "sac/1024/1": {"error": "RuntimeError: out of memory"},
+        "mnse/1024/1": sps(3_600.0),
+        "brax/1024/1": sps(1_000.0),
+    }
+    variants = {
+        "sac+unroll4/128/0.25": sps(36_000.0),
+        "mnse+unroll4/128/0.25": sps(20_000.0),
+        "sac+unroll4/1024/1": sps(4_000.0),
+        "mnse+unroll4/1024/1": {"skipped": "budget"},
+    }
+    s = bench_lib.summarize({"train": {**base, **variants}})
+    speedup = s["variant_speedup"]
+    assert speedup.keys() == variants.keys()
+    assert speedup["sac+unroll4/128/0.25"] == pytest.approx(36_000 / 30_000)
+    assert speedup["mnse+unroll4/128/0.25"] == pytest.approx(20_000 / 25_000)
+    assert speedup["sac+unroll4/1024/1"] is None  # its base failed
+    assert speedup["mnse+unroll4/1024/1"] is None  # the variant was skipped
+    brax = s["ours_over_brax"]
+    assert brax["sac+unroll4/128/0.25"] == pytest.approx(3.6)
+    assert brax["mnse+unroll4/128/0.25"] == pytest.approx(2.0)
+    assert brax["sac+unroll4/1024/1"] == pytest.approx(4.0)
+    assert brax["mnse+unroll4/1024/1"] is None
+    # The base ratios and the targets are those of the base programs alone: the variants change neither.
+    alone = bench_lib.summarize({"train": base})
+    for key, value in alone["ours_over_brax"].items():
+        assert brax[key] == value, key
+    assert s["mnse_time_over_sac"] == alone["mnse_time_over_sac"]
+    assert s["mnse_time_over_sac"]["128/0.25"] == pytest.approx(1.2)
+    assert s["targets"] == alone["targets"]
+
+
+def test_set_overrides_parse_literals_and_reach_the_config():
+    args = bench_lib.parse(["--quick", "--set", "update_unroll=4", "--set", "activation=tanh"])
+    assert bench_lib.overrides(args) == {"update_unroll": 4, "activation": "tanh"}
+    assert bench_lib.overrides(bench_lib.parse(["--quick"])) == {}
+    more = bench_lib.overrides(bench_lib.parse(["--set", "normalize_obs=False", "--set", "gamma=0.9"]))
+    assert more == {"normalize_obs": False, "gamma": 0.9}
+    config = bench_lib.base_config(args, "pointmass")
+    assert config.update_unroll == 4 and config.activation == "tanh"
+    with pytest.raises(ValueError, match="foo"):
+        bench_lib.overrides(bench_lib.parse(["--set", "update_unroll=2", "--set", "foo"]))
+
+
 def test_timed_runs_warmup_then_repeats_and_threads_the_carry():
     calls = []
     carry, times = bench_lib.timed(lambda c: calls.append(c) or c + 1, 0, repeats=3, warmup=2)
@@ -113,8 +162,21 @@ def test_quick_benchmark_writes_every_section(tmp_path, capsys):
     assert s["physics"]["pointmass/16"]["env_steps_per_s"] > 0
     update = s["update"]["sac/seeds2"]
     assert update["seeds"] == 2 and update["ms_per_update"] > 0 and update["updates_per_call"] == 5
+    # The quick update variants of the first algo, at each update seed count (`--update-seeds 2` here).
+    for name in ("unroll4", "cmdbuf_none"):
+        case = s["update"][f"sac/seeds2/{name}"]
+        assert case["variant"] == name and case["ms_per_update"] > 0 and case["seeds"] == 2, case
     train = s["train"]["sac/8/0.25"]
     assert train["env_steps_per_s"] > 0 and train["updates_per_chunk"] == train["env_steps_per_chunk"] // 4
+    # The quick train variant, per algo that ran (`--algos sac`: no mnse cases), beside its base.
+    assert meta["train_variants"] == ["unroll4"]
+    variant = s["train"]["sac+unroll4/8/0.25"]
+    assert variant["variant"] == "unroll4" and variant["env_steps_per_s"] > 0, variant
+    assert variant["updates_per_chunk"] == train["updates_per_chunk"]
+    assert not any(name.startswith("mnse") for name in s["train"])
+    speedup = written["summary"]["variant_speedup"]["sac+unroll4/8/0.25"]
+    assert speedup == pytest.approx(variant["env_steps_per_s"] / train["env_steps_per_s"])
+    assert written["summary"]["ours_over_brax"]["sac+unroll4/8/0.25"] is None  # --skip-brax
     assert s["seeds"]["sac/seeds1"]["reused_from"] == "train/sac/8/0.25"
     comp = s["compile"]["sac/pointmass"]
     assert comp["compile_s_by_program"].keys() == {"init", "prefill", "chunk", "evaluate"}

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import itertools
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -10,27 +12,41 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
+import pytest
 
 EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
 sys.path.insert(0, str(EXPERIMENTS))
 
 import brax_shim  # noqa: E402
 
+# The test session's persistent compilation cache (conftest.py), for the script's subprocess too.
+COMPILE_CACHE = {
+    "JAX_COMPILATION_CACHE_DIR": jax.config.jax_compilation_cache_dir or "",
+    "JAX_PERSISTENT_CACHE_MIN_COMPILE_TIME_SECS": "1",
+}
 
-def test_compare_algos_writes_summary_per_algorithm(tmp_path):
-    tiny = ["preset=smoke", "learning_starts=400", "log_every=400", "num_envs=8", "hidden=[32,32]"]
+
+def test_compare_algos_runs_each_eap_into_runs_dir_with_curves(tmp_path):
+    """One run of the script: two eap values, run directories under --runs-dir, curves per seed in the JSON."""
+    tiny = ["preset=smoke", "learning_starts=400", "log_every=400", "eval_every=400", "num_envs=8", "hidden=[32,32]"]
+    out, runs_dir, seeds = tmp_path / "out", tmp_path / "runs", 2
+    xla_flags = "--xla_force_host_platform_device_count=1"
     proc = subprocess.run(
         [
             sys.executable,
             str(EXPERIMENTS / "compare_algos.py"),
             "--out",
-            str(tmp_path),
+            str(out),
+            "--runs-dir",
+            str(runs_dir),
             "--env",
             "pointmass",
             "--algos",
             "sac",
+            "--eap",
+            "1.0,0.5",
             "--seeds",
-            "2",
+            str(seeds),
             "--steps",
             "1200",
             *tiny,
@@ -38,13 +54,30 @@ def test_compare_algos_writes_summary_per_algorithm(tmp_path):
         capture_output=True,
         text=True,
         timeout=600,
+        env={**os.environ, "XLA_FLAGS": xla_flags, **COMPILE_CACHE},
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
-    summary = json.loads((tmp_path / "summary.json").read_text())
-    assert {"command", "date", "device", "versions"} <= summary.keys()
-    sac = summary["runs"]["sac"]
-    assert len(sac["final_eval_return"]) == 2 and sac["final_eval_return_summary"]["n"] == 2
-    assert sac["env_steps_per_seed"] >= 1200 and (tmp_path / "sac" / "metrics.jsonl").exists()
+    summary = json.loads((out / "summary.json").read_text())
+    assert {"command", "date", "device", "versions", "xla_flags"} <= summary.keys()
+    assert summary["xla_flags"] == xla_flags
+    assert list(summary["runs"]) == ["sac_eap1", "sac_eap0.5"]
+    for name, eap in (("sac_eap1", 1.0), ("sac_eap0.5", 0.5)):
+        run = summary["runs"][name]
+        assert run["config"]["eap"] == eap and run["config"]["algo"] == "sac"
+        assert len(run["final_eval_return"]) == seeds and run["final_eval_return_summary"]["n"] == seeds
+        assert run["env_steps_per_seed"] >= 1200
+        assert (runs_dir / name / "metrics.jsonl").exists() and not (out / name).exists()
+        curves = run["curves"]
+        keys = {"env_steps", "eval/episode_return", "eval/next_state_entropy", "eval/redundant_fraction"}
+        assert curves.keys() == keys
+        steps = curves["env_steps"]
+        assert len(steps) >= 2 and all(a < b for a, b in itertools.pairwise(steps))
+        assert steps[-1] == run["env_steps_per_seed"]
+        for key in keys - {"env_steps"}:
+            assert len(curves[key]) == len(steps), key
+            assert all(len(per_seed) == seeds for per_seed in curves[key]), key
+        assert curves["eval/episode_return"][-1] == pytest.approx(run["final_eval_return"])
+        assert all(np.isfinite(v) for v in curves["eval/episode_return"][-1])
 
 
 def test_brax_shim_replicates_over_devices():
