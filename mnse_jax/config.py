@@ -55,6 +55,10 @@ class TrainConfig:
     eval_episodes: int = _f(16, "episodes per evaluation, run in parallel")
     checkpoint_every: int = _f(100_000, "environment steps between checkpoints (also at the end and on Ctrl-C)")
     progress: bool = _f(True, "show a progress bar with env steps/s and ETA")
+    compile_cache: str | None = _f(
+        "~/.cache/mnse_jax/xla",
+        "persistent XLA compilation cache directory (a repeated configuration skips XLA compilation); null = off",
+    )
     # --- SAC
     batch_size: int = _f(256, "minibatch size of every gradient update")
     buffer_size: int = _f(1_000_000, "replay capacity per seed (capped at total_steps)")
@@ -221,6 +225,8 @@ def validate(c: TrainConfig) -> None:
         _positive(name, getattr(c, name))
     for name in ("learning_starts", "seed"):
         _positive(name, getattr(c, name), zero_ok=True)
+    if c.compile_cache is not None and not c.compile_cache.strip():
+        raise ConfigError(f"compile_cache={c.compile_cache!r} is invalid; allowed: a directory path or null")
     for name in ("solver_iterations", "ls_iterations"):
         if getattr(c, name) is not None:
             _positive(name, getattr(c, name))

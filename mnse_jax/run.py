@@ -55,7 +55,7 @@ def load_config(run_dir: Path) -> TrainConfig:
 
 
 def resumed_config(saved: TrainConfig, given: TrainConfig, resume_dir: Path) -> TrainConfig:
-    """The saved configuration, with the new `total_steps` and `progress`.
+    """The saved configuration, with the new `total_steps`, `progress` and `compile_cache`.
 
     The replay capacity is part of the saved state, so it is kept: a run extended on resume keeps the buffer it
     was started with (capacity = min(buffer_size, total steps) of the original run).
@@ -63,6 +63,7 @@ def resumed_config(saved: TrainConfig, given: TrainConfig, resume_dir: Path) -> 
     config = saved.replace(
         total_steps=given.total_steps,
         progress=given.progress,
+        compile_cache=given.compile_cache,
         resume=str(resume_dir),
         buffer_size=saved.buffer_capacity,
     )
@@ -72,6 +73,37 @@ def resumed_config(saved: TrainConfig, given: TrainConfig, resume_dir: Path) -> 
             f"{saved.buffer_capacity} with resume={str(resume_dir)!r}"
         )
     return config
+
+
+def enable_compile_cache(path: str | None) -> bool:
+    """Point JAX's persistent compilation cache at `path` (`~` expanded, created); True if this call enabled it.
+
+    Does nothing and returns False for `path=None`, when `jax_compilation_cache_dir` is already set (by
+    `jax.config.update`, by the `JAX_COMPILATION_CACHE_DIR` environment variable, or by an earlier call: an explicit
+    setting wins) or when JAX's cache is switched off (`JAX_ENABLE_COMPILATION_CACHE=false`). A cached executable is
+    the one XLA compiled for the same program, options and device, so results do not change. JAX writes only
+    programs that took at least `jax_persistent_cache_min_compile_time_secs` (default 1 s) to compile, and never
+    evicts entries unless `JAX_COMPILATION_CACHE_MAX_SIZE` (bytes) is set.
+
+    Limitation: JAX opens the cache once per process, at the first compilation that finds a directory set, and
+    keeps that directory until `jax.experimental.compilation_cache.compilation_cache.reset_cache()`; setting another
+    one later in the same process is ignored. Call this before compiling what should be cached (`run` calls it
+    first thing); in a notebook, the first `run` picks the directory for the whole session.
+
+    Raises ConfigError (one line naming `compile_cache=...`) if the directory cannot be created.
+    """
+    if path is None or jax.config.jax_compilation_cache_dir or not jax.config.jax_enable_compilation_cache:
+        return False
+    directory = Path(path).expanduser().absolute()
+    try:
+        directory.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ConfigError(
+            f"compile_cache={path!r} cannot be created as a directory ({err.strerror or err}); "
+            "allowed: a writable directory path or null"
+        ) from err
+    jax.config.update("jax_compilation_cache_dir", str(directory))
+    return True
 
 
 def seed_keys(config: TrainConfig) -> jax.Array:
@@ -134,7 +166,9 @@ def run(
     """Train `config` (or continue `config.resume`) and return the final state.
 
     `max_chunks` stops after that many chunks of this call (the run stays resumable), for tests and time budgets.
+    `config.compile_cache` is enabled before anything compiles (see `enable_compile_cache`).
     """
+    enable_compile_cache(config.compile_cache)  # also on resume: the command line's value, as resumed_config keeps
     resume_dir = Path(config.resume) if config.resume else None
     if resume_dir is not None:
         config = resumed_config(load_config(resume_dir), config, resume_dir)

@@ -10,6 +10,8 @@ import pytest
 
 _CACHE = os.environ.get("MNSE_TEST_XLA_CACHE") or os.path.join(tempfile.gettempdir(), "mnse_jax_xla_cache")
 jax.config.update("jax_compilation_cache_dir", _CACHE)
+# CLI runs in subprocesses inherit the environment: keep them on the test cache, not the user's ~/.cache.
+os.environ.setdefault("JAX_COMPILATION_CACHE_DIR", _CACHE)
 jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
