@@ -36,6 +36,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_variants import pick, variant
 
 from mnse_jax.agents import make_agent
+from mnse_jax.cli import FIELDS
 from mnse_jax.config import TrainConfig
 from mnse_jax.envs import make as make_env
 from mnse_jax.envs import spec
@@ -271,8 +272,8 @@ def overrides(a: argparse.Namespace) -> dict[str, Any]:
     out = {}
     for item in a.set or []:
         key, sep, text = item.partition("=")
-        if not sep:
-            raise ValueError(f"--set {item!r} is not KEY=VALUE")
+        if not sep or key not in FIELDS:
+            raise ValueError(f"--set {item!r} is not KEY=VALUE with KEY a TrainConfig field (mnse_jax.train --help)")
         try:
             out[key] = ast.literal_eval(text)
         except (ValueError, SyntaxError):

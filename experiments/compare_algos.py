@@ -106,6 +106,8 @@ def main() -> None:
     args.out.mkdir(parents=True, exist_ok=True)
     runs_dir = args.runs_dir or args.out
     eaps = [float(e) for e in args.eap.split(",")]
+    if len(set(eaps)) != len(eaps):
+        parser.error(f"--eap {args.eap!r} repeats a value; allowed: distinct values")
     summary = header()
     for eap in eaps:
         for algo in args.algos.split(","):

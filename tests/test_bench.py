@@ -107,6 +107,9 @@ def test_set_overrides_parse_literals_and_reach_the_config():
     assert config.update_unroll == 4 and config.activation == "tanh"
     with pytest.raises(ValueError, match="foo"):
         bench_lib.overrides(bench_lib.parse(["--set", "update_unroll=2", "--set", "foo"]))
+    for bad in ("not_a_key=1", "=4"):  # unknown and empty keys fail before any case runs
+        with pytest.raises(ValueError, match="TrainConfig field"):
+            bench_lib.overrides(bench_lib.parse(["--set", bad]))
 
 
 def test_timed_runs_warmup_then_repeats_and_threads_the_carry():

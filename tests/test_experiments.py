@@ -92,3 +92,14 @@ def test_brax_shim_install_is_idempotent():
     brax_shim.install()
     assert hasattr(jax, "device_put_replicated")
     assert brax_shim.install() is False  # present now: nothing to patch a second time
+
+
+def test_compare_algos_rejects_a_repeated_eap(tmp_path):
+    proc = subprocess.run(
+        [sys.executable, str(EXPERIMENTS / "compare_algos.py"), "--out", str(tmp_path), "--eap", "1,1.0"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
+    assert proc.returncode == 2 and "repeats a value" in proc.stderr
+    assert not (tmp_path / "summary.json").exists()
