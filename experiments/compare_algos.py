@@ -31,13 +31,6 @@ from mnse_jax.run import run
 from mnse_jax.stats import summarize
 
 
-def final_values(records: list[dict], key: str) -> list[float]:
-    evals = [r for r in records if key in r]
-    if not evals:
-        return []
-    return np.atleast_1d(np.asarray(evals[-1][key], dtype=float)).tolist()
-
-
 def header() -> dict:
     """What every result JSON records about how and where it was made."""
     return {
@@ -58,7 +51,9 @@ def train_and_summarize(args: list[str], run_dir: Path) -> dict:
     run(config, run_dir=run_dir)
     wall = time.perf_counter() - start
     records = read_metrics(run_dir / "metrics.jsonl")
-    returns = final_values(records, "eval/episode_return")
+    curve = curves(records)
+    final = {key: series[-1] if series else [] for key, series in curve.items() if key != "env_steps"}
+    returns = final["eval/episode_return"]
     sps = [r["env_steps_per_s"] for r in records[1:]]  # the first chunk includes compilation
     return {
         "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(config).items()},
@@ -68,9 +63,9 @@ def train_and_summarize(args: list[str], run_dir: Path) -> dict:
         "env_steps_per_seed": records[-1]["env_steps"],
         "final_eval_return": returns,
         "final_eval_return_summary": summarize(returns) if len(returns) > 1 else None,
-        "final_next_state_entropy": final_values(records, "eval/next_state_entropy"),
-        "final_redundant_fraction": final_values(records, "eval/redundant_fraction"),
-        "curves": curves(records),
+        "final_next_state_entropy": final["eval/next_state_entropy"],
+        "final_redundant_fraction": final["eval/redundant_fraction"],
+        "curves": curve,
     }
 
 

@@ -36,6 +36,12 @@ from pathlib import Path
 from typing import Any
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+# These import jax but start no backend, so the runs get the device to themselves.
+from mnse_jax.cli import parse_args  # noqa: E402
+from mnse_jax.metrics import read_metrics  # noqa: E402
+
 TIMING_KEYS = ("time_s", "env_steps_per_s")
 PHASES = {"tracing": "trace_s", "jaxpr to MLIR module conversion": "lower_s", "XLA compilation": "xla_compile_s"}
 PHASE_LINE = re.compile(r"Finished (tracing|jaxpr to MLIR module conversion|XLA compilation) .*? in ([0-9.]+) sec")
@@ -66,12 +72,6 @@ def compile_phases(log: str) -> dict[str, float | int]:
     return totals
 
 
-def read_records(path: Path) -> list[dict[str, Any]]:
-    if not path.exists():
-        return []
-    return [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
-
-
 def one_run(name: str, keys: list[str], run_dir: Path, cache: Path, env: dict[str, str], timeout: float) -> dict:
     """Train `keys` in a fresh process; wall times, first record and the cache size afterwards."""
     command = [sys.executable, "-m", "mnse_jax.train", *keys, f"run_dir={run_dir}"]
@@ -89,7 +89,7 @@ def one_run(name: str, keys: list[str], run_dir: Path, cache: Path, env: dict[st
             time.sleep(0.05)
         proc.wait()
     wall = time.perf_counter() - start
-    records = read_records(metrics)
+    records = read_metrics(metrics) if metrics.exists() else []  # a killed run may leave none
     log_text = (run_dir.parent / f"{name}.log").read_text()
     result = {
         "returncode": proc.returncode,
@@ -123,9 +123,6 @@ def main() -> None:
     parser.add_argument("overrides", nargs="*", help="extra key=value TrainConfig overrides (after --)")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    sys.path.insert(0, str(ROOT))
-    from mnse_jax.cli import parse_args  # no jax backend is started here: the runs get the device to themselves
-
     base = ["progress=false", f"env={args.env}", *args.overrides]
     config = parse_args(base)
     if not any(k.startswith("total_steps=") for k in args.overrides):
