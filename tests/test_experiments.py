@@ -103,3 +103,13 @@ def test_compare_algos_rejects_a_repeated_eap(tmp_path):
     )
     assert proc.returncode == 2 and "repeats a value" in proc.stderr
     assert not (tmp_path / "summary.json").exists()
+
+
+def test_exploration_check_counts_lived_steps_and_ignores_the_actuator_at_zero_action():
+    import exploration_check
+
+    zero = [exploration_check.check("pointmass", "saturation", eap, 0.0, 4, 20, 0) for eap in (1.0, 0.4)]
+    assert zero[0] == zero[1]  # u = 0 gives y = 0 through saturation at any eap
+    assert zero[0]["episode_length"] == 20.0  # pointmass never terminates: every step is lived
+    uniform = [exploration_check.check("pointmass", "saturation", eap, 1.0, 4, 20, 0) for eap in (1.0, 0.4)]
+    assert uniform[0]["reward_per_step"] != uniform[1]["reward_per_step"]  # the actuator changes the applied action
