@@ -2,12 +2,15 @@
 
     python experiments/bonus_sweep.py --algo noveld --out results/sweep_noveld_ant -- env=ant eap=0.4 seeds=3
     python experiments/bonus_sweep.py --algo minred --smoke --out /tmp/sweep     # CPU, pointmass, 1-2 min
+    python experiments/bonus_sweep.py --algo noveld --out results/sweep_noveld_ant --summarize-only
 
-`bonus_coef` is a leaf of the agent state, so `train(key, coef)` is the trainer's whole run with that leaf set
-after `init`; `jax.jit(jax.vmap(train))` over the flattened (coefficient, seed) grid trains every pair in one
-program, the same way the host loop vmaps seeds. Extra `key=value` arguments after `--` go to the TrainConfig.
-Writes `summary.json` under --out: command, date, device, config, and per coefficient the final evaluation
-return and next-state entropy per seed (with rliable-style aggregates) and the mean evaluation curve.
+A thin wrapper over the trainer's `bonus_coefs` key: `python -m mnse_jax.train algo=noveld seeds=3
+bonus_coefs=[0.005,0.015,0.05,0.15,0.5]` trains every (coefficient, seed) pair vmapped in one chunk program, with
+the ordinary host loop, so metrics stream to `--out/run/metrics.jsonl` per chunk, checkpoints are written as
+usual and a stopped sweep resumes (`python -m mnse_jax.train resume=<out>/run`). Extra `key=value` arguments after
+`--` go to the TrainConfig. Writes `summary.json` under --out (also after a stopped run, from what finished, with
+`--summarize-only`): command, date, device, config, and per coefficient the final evaluation return and
+next-state entropy per seed (with rliable-style aggregates) and the mean evaluation curve.
 """
 
 from __future__ import annotations
@@ -17,18 +20,15 @@ import json
 import platform
 import sys
 import time
-from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
-import jax
-import jax.numpy as jnp
 import numpy as np
 
 from mnse_jax.cli import parse_args
 from mnse_jax.config import TrainConfig
+from mnse_jax.metrics import read_metrics
 from mnse_jax.stats import summarize
-from mnse_jax.trainer import TrainState, make_trainer, scan_chunks
-from mnse_jax.types import Metrics
 
 COEFS = (5e-3, 1.5e-2, 5e-2, 1.5e-1, 5e-1)
 SMOKE = (  # seconds on a CPU: pointmass, tiny networks, a few chunks
@@ -46,54 +46,46 @@ SMOKE = (  # seconds on a CPU: pointmass, tiny networks, a few chunks
     "nse_samples=16",
     "seeds=2",
 )
+RUN = "run"  # the sweep's run directory under --out
 
 
-def make_sweep_train(config: TrainConfig) -> Callable[[jax.Array, jax.Array], tuple[TrainState, Metrics]]:
-    """`train(key, coef)`: the whole run of `config`, the agent's `bonus_coef` set to the traced `coef`."""
-    if config.algo not in ("noveld", "minred"):
-        raise ValueError(f"algo={config.algo!r} has no bonus_coef; allowed: noveld, minred")
-    trainer = make_trainer(config)
-
-    def train(key: jax.Array, coef: jax.Array) -> tuple[TrainState, Metrics]:
-        state = trainer.init(key)
-        state = state.replace(agent=state.agent.replace(bonus_coef=jnp.asarray(coef, jnp.float32)))
-        return scan_chunks(trainer.prefill(state), trainer.train_chunk, trainer.evaluate, config.num_chunks)
-
-    return train
+def per_coef(values: Any, config: TrainConfig) -> np.ndarray:
+    """(len(bonus_coefs), seeds) view of one metric entry over the sweep's coefficient-major runs."""
+    return np.asarray(values, dtype=float).reshape(len(config.bonus_coefs or ()), config.seeds)
 
 
-def run_sweep(config: TrainConfig, coefs: Sequence[float]) -> Metrics:
-    """Metrics with leading axes (len(coefs), config.seeds); seed i uses PRNGKey(config.seed + i)."""
-    keys = jnp.stack([jax.random.PRNGKey(config.seed + i) for i in range(config.seeds)])  # (S, 2)
-    grid_keys = jnp.tile(keys, (len(coefs), 1))  # (C * S, 2), coefficient-major
-    grid_coefs = jnp.repeat(jnp.asarray(coefs, jnp.float32), config.seeds)  # (C * S,)
-    _, metrics = jax.jit(jax.vmap(make_sweep_train(config)))(grid_keys, grid_coefs)
-    return jax.tree.map(lambda x: np.asarray(x).reshape(len(coefs), config.seeds, *x.shape[1:]), metrics)
-
-
-def summary_of(config: TrainConfig, coefs: Sequence[float], metrics: Metrics, wall_s: float) -> dict:
-    """JSON-ready record of the sweep: final values per seed and mean curves per coefficient."""
-    per_coef = {}
-    for i, coef in enumerate(coefs):
-        final = metrics["eval/episode_return"][i, :, -1].astype(float).tolist()
-        per_coef[f"{coef:g}"] = {
+def summary_of(config: TrainConfig, records: list[dict[str, Any]], wall_s: float | None) -> dict:
+    """JSON-ready record of the sweep from its metrics records: final values per seed, mean curves per coefficient."""
+    evals = [r for r in records if "eval/episode_return" in r]
+    if not evals:
+        raise SystemExit("error: the sweep has no evaluation yet; nothing to summarize")
+    returns = np.stack([per_coef(r["eval/episode_return"], config) for r in evals])  # (E, C, S)
+    entropy = per_coef(evals[-1]["eval/next_state_entropy"], config)
+    last = records[-1]
+    results = {}
+    for i, coef in enumerate(config.bonus_coefs or ()):
+        final = returns[-1, i].tolist()
+        results[f"{coef:g}"] = {
             "final_eval_return": final,
             "final_eval_return_summary": summarize(final) if len(final) > 1 else None,
-            "final_next_state_entropy": metrics["eval/next_state_entropy"][i, :, -1].astype(float).tolist(),
-            "final_bonus_mean": metrics["bonus_mean"][i, :, -1].astype(float).tolist(),
-            "eval_return_curve": metrics["eval/episode_return"][i].mean(axis=0).astype(float).tolist(),
+            "final_next_state_entropy": entropy[i].tolist(),
+            "final_bonus_mean": per_coef(last["bonus_mean"], config)[i].tolist() if "bonus_mean" in last else None,
+            "eval_return_curve": returns[:, i].mean(axis=1).tolist(),
         }
+    import jax
+
     return {
         "command": " ".join(sys.argv),
         "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
         "device": str(jax.devices()[0].device_kind),
         "versions": {"jax": jax.__version__, "python": platform.python_version()},
         "wall_s": wall_s,
-        "env_steps": metrics["env_steps"][0, 0].astype(int).tolist(),
+        "finished": last.get("env_steps") == config.total_env_steps,
+        "env_steps": [int(r["env_steps"]) for r in evals],
         "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(config).items()},
-        "coefs": list(coefs),
-        "results": per_coef,
-        "best_coef_by_mean_final_return": max(per_coef, key=lambda c: np.mean(per_coef[c]["final_eval_return"])),
+        "coefs": list(config.bonus_coefs or ()),
+        "results": results,
+        "best_coef_by_mean_final_return": max(results, key=lambda c: np.mean(results[c]["final_eval_return"])),
     }
 
 
@@ -103,13 +95,29 @@ def main(argv: list[str] | None = None) -> dict:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--coefs", default=",".join(f"{c:g}" for c in COEFS), help="comma-separated")
     parser.add_argument("--smoke", action="store_true", help="CPU smoke test on pointmass, tiny sizes")
+    parser.add_argument(
+        "--summarize-only", action="store_true", help="write summary.json from --out/run as it stands (no training)"
+    )
     parser.add_argument("overrides", nargs="*", help="extra key=value TrainConfig overrides")
     args = parser.parse_args(argv)
-    config = parse_args([*(SMOKE if args.smoke else ()), f"algo={args.algo}", "progress=false", *args.overrides])
-    coefs = [float(c) for c in args.coefs.split(",")]
-    start = time.perf_counter()
-    metrics = run_sweep(config, coefs)
-    summary = summary_of(config, coefs, metrics, time.perf_counter() - start)
+    from mnse_jax.run import load_config, run
+
+    run_dir = args.out / RUN
+    wall_s = None
+    if args.summarize_only:
+        config = load_config(run_dir)
+    else:
+        try:
+            coefs = [float(c) for c in args.coefs.split(",")]
+        except ValueError:
+            parser.error(f"--coefs={args.coefs!r} is not a comma-separated list of numbers")
+        coef_list = "[" + ",".join(f"{c:g}" for c in coefs) + "]"
+        base = [*(SMOKE if args.smoke else ()), f"algo={args.algo}", f"bonus_coefs={coef_list}"]
+        config = parse_args([*base, *args.overrides])
+        start = time.perf_counter()
+        run(config, run_dir=run_dir)
+        wall_s = time.perf_counter() - start
+    summary = summary_of(config, read_metrics(run_dir / "metrics.jsonl"), wall_s)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
     for coef, result in summary["results"].items():

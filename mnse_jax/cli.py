@@ -26,6 +26,7 @@ def _type_name(tp: Any) -> str:
         "bool": "true/false",
         "str": "string",
         "tuple[int, ...]": "list",
+        "tuple[float, ...]": "list of numbers",
     }
     text = str(tp).replace("typing.", "")
     if text.endswith(" | None"):

@@ -91,6 +91,11 @@ class TrainConfig:
     target_noise_clip: float = _f(0.5, "TD3: the smoothing noise is clipped to [-clip, clip]")
     policy_delay: int = _f(2, "TD3: critic updates per actor and target update")
     bonus_coef: float = _f(0.05, "NovelD/MinRed: intrinsic reward coefficient (paper's search: 5e-3 to 5e-1)")
+    bonus_coefs: tuple[float, ...] | None = _f(
+        None,
+        "NovelD/MinRed sweep: one run per (coefficient, seed) pair, all vmapped in one program, coefficient-major "
+        "(run i: bonus_coefs[i // seeds], seed + i % seeds); null = bonus_coef for every seed",
+    )
     bonus_lr: float = _f(3e-4, "NovelD predictor / MinRed action model learning rate (Adam)")
     bonus_hidden: tuple[int, ...] = _f((256, 256), "hidden widths: NovelD networks, MinRed action model")
     novelty_alpha: float = _f(0.5, "NovelD: alpha of the bonus max(n(s') - alpha n(s), 0)")
@@ -127,6 +132,24 @@ class TrainConfig:
 
     def replace(self, **changes: Any) -> TrainConfig:
         return dataclasses.replace(self, **changes)
+
+    # --- runs trained together
+    @property
+    def num_runs(self) -> int:
+        """Runs vmapped in one program: `seeds`, times the number of `bonus_coefs` in a sweep."""
+        return self.seeds * (len(self.bonus_coefs) if self.bonus_coefs else 1)
+
+    @property
+    def run_seeds(self) -> tuple[int, ...]:
+        """The seed of each run (coefficient-major in a sweep: the seeds repeat per coefficient)."""
+        return tuple(self.seed + i % self.seeds for i in range(self.num_runs))
+
+    @property
+    def run_bonus_coefs(self) -> tuple[float, ...] | None:
+        """The bonus coefficient of each run of a sweep; None outside a sweep."""
+        if not self.bonus_coefs:
+            return None
+        return tuple(float(c) for c in self.bonus_coefs for _ in range(self.seeds))
 
     # --- derived schedule (per seed)
     def target_entropy_for(self, act_size: int) -> float:
@@ -252,6 +275,13 @@ def validate(c: TrainConfig) -> None:
     # --- TD3 / NovelD / MinRed
     for name in ("exploration_noise", "target_noise", "target_noise_clip", "bonus_coef", "novelty_alpha"):
         _positive(name, getattr(c, name), zero_ok=True)
+    if c.bonus_coefs is not None:
+        if c.algo not in ("noveld", "minred"):
+            raise ConfigError(f"bonus_coefs is set with algo={c.algo!r}; allowed: only with noveld or minred")
+        if not c.bonus_coefs or any(float(v) < 0 for v in c.bonus_coefs):
+            raise ConfigError(
+                f"bonus_coefs={list(c.bonus_coefs)!r} is invalid; allowed: a non-empty list of numbers >= 0"
+            )
     for name in ("policy_delay", "novelty_embed", "bonus_lr"):
         _positive(name, getattr(c, name))
     if c.preset in ("paper", "td3_paper") and (c.preset == "td3_paper") != (c.algo == "td3"):

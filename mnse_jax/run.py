@@ -107,8 +107,11 @@ def enable_compile_cache(path: str | None) -> bool:
 
 
 def seed_keys(config: TrainConfig) -> jax.Array:
-    """(seeds, 2) keys; seed i of a vmapped run is the same key as a single run with seed + i."""
-    return jnp.stack([jax.random.PRNGKey(config.seed + i) for i in range(config.seeds)])
+    """(num_runs, 2) keys; seed i of a vmapped run is the same key as a single run with seed + i.
+
+    In a `bonus_coefs` sweep the seeds repeat for every coefficient (coefficient-major, see `TrainConfig.run_seeds`).
+    """
+    return jnp.stack([jax.random.PRNGKey(s) for s in config.run_seeds])
 
 
 @dataclass(frozen=True)
@@ -130,9 +133,23 @@ def commit(tree: Any) -> Any:
     return jax.device_put(tree, jax.devices()[0])
 
 
+def _init_runs(trainer: Trainer) -> Any:
+    """`init(keys)` of every run: in a `bonus_coefs` sweep run i's agent gets its own `bonus_coef` leaf."""
+    coefs = trainer.config.run_bonus_coefs
+    if coefs is None:
+        return jax.vmap(trainer.init)
+
+    def init_with_coef(key: jax.Array, coef: jax.Array) -> TrainState:
+        state = trainer.init(key)
+        return state.replace(agent=state.agent.replace(bonus_coef=coef))
+
+    per_run = jnp.asarray(coefs, jnp.float32)  # (num_runs,)
+    return lambda keys: jax.vmap(init_with_coef)(keys, per_run)
+
+
 def compile_trainer(trainer: Trainer) -> Compiled:
     return Compiled(
-        init=jax.jit(jax.vmap(trainer.init)),
+        init=jax.jit(_init_runs(trainer)),
         prefill=jax.jit(jax.vmap(trainer.prefill), donate_argnums=0),
         chunk=jax.jit(jax.vmap(trainer.train_chunk), donate_argnums=0),
         evaluate=jax.jit(jax.vmap(trainer.evaluate)),
@@ -181,7 +198,7 @@ def run(
     run_dir.mkdir(parents=True, exist_ok=True)
     trainer = trainer or make_trainer(config)
     fns = compile_trainer(trainer)
-    seeds = config.seeds
+    seeds = config.num_runs  # the leading axis of every leaf: seeds, times coefficients in a sweep
     ckpt = Checkpointer(run_dir / "checkpoints")
     start_chunk = 0
     if resume_dir is not None and ckpt.latest_step() is not None:

@@ -284,36 +284,68 @@ def test_bonus_config_validation_and_dispatch():
 # --- the sweep and the command line (each compiles a trainer: slow)
 
 
+SWEEP_TINY = [
+    "preset=smoke",
+    "env=pointmass",
+    "num_envs=8",
+    "hidden=[16]",
+    "bonus_hidden=[16]",
+    "total_steps=800",
+    "learning_starts=400",
+    "log_every=200",
+    "eval_every=200",
+    "episode_length=20",
+    "eval_episodes=2",
+    "nse_states=2",
+    "nse_samples=8",
+    "seeds=1",
+    "progress=false",
+    "compile_cache=null",
+]
+
+
+def test_bonus_coefs_config_grid_and_validation():
+    config = TrainConfig(algo="noveld", seeds=2, seed=3, bonus_coefs=(0.005, 0.5))
+    assert config.num_runs == 4
+    assert config.run_seeds == (3, 4, 3, 4)  # coefficient-major
+    assert config.run_bonus_coefs == (0.005, 0.005, 0.5, 0.5)
+    assert TrainConfig(algo="noveld", seeds=2).run_bonus_coefs is None
+    assert TrainConfig(algo="noveld", seeds=2).num_runs == 2
+    with pytest.raises(ConfigError, match="bonus_coefs is set with algo='td3'"):
+        TrainConfig(algo="td3", bonus_coefs=(0.1,))
+    with pytest.raises(ConfigError, match=r"bonus_coefs=\[-0.1\]"):
+        TrainConfig(algo="minred", bonus_coefs=(-0.1,))
+    with pytest.raises(ConfigError, match="bonus_coefs"):
+        TrainConfig(algo="minred", bonus_coefs=())
+
+
 @pytest.mark.slow
-def test_bonus_sweep_vmapped_coefficients_equal_separate_runs():
+def test_bonus_sweep_vmapped_coefficients_equal_separate_runs(tmp_path):
+    """Run 1 of a two-coefficient sweep is the separate run with that coefficient; the summary says so."""
     sys.path.insert(0, str(ROOT / "experiments"))
-    from bonus_sweep import make_sweep_train, run_sweep
+    import bonus_sweep
 
-    from mnse_jax.trainer import make_trainer
+    from mnse_jax.cli import parse_args
+    from mnse_jax.metrics import read_metrics
+    from mnse_jax.run import run
 
-    config = TrainConfig.from_preset(
-        "smoke",
-        algo="minred",
-        env="pointmass",
-        num_envs=8,
-        hidden=(16,),
-        bonus_hidden=(16,),
-        total_steps=800,
-        learning_starts=400,
-        log_every=200,
-        episode_length=20,
-        eval_episodes=2,
-        nse_states=2,
-        nse_samples=8,
-        seeds=1,
+    summary = bonus_sweep.main(
+        ["--algo", "minred", "--out", str(tmp_path / "sweep"), "--coefs", "5e-3,5e-1", *SWEEP_TINY]
     )
-    swept = run_sweep(config, [5e-3, 5e-1])
-    single = jax.jit(make_trainer(config.replace(bonus_coef=5e-1)).train)(jax.random.PRNGKey(config.seed))[1]
+    swept = read_metrics(tmp_path / "sweep" / "run" / "metrics.jsonl")
+    run(parse_args([*SWEEP_TINY, "algo=minred", "bonus_coef=0.5"]), run_dir=tmp_path / "single")
+    single = read_metrics(tmp_path / "single" / "metrics.jsonl")
+    assert [r["chunk"] for r in swept] == [r["chunk"] for r in single]
     for name in ("critic_loss", "bonus_mean", "eval/episode_return"):
-        np.testing.assert_allclose(swept[name][1, 0], single[name], rtol=2e-3, atol=1e-4, err_msg=name)
-    assert not np.allclose(swept["critic_loss"][0, 0], swept["critic_loss"][1, 0])
-    with pytest.raises(ValueError, match="bonus_coef"):
-        make_sweep_train(config.replace(algo="sac"))
+        np.testing.assert_allclose(
+            [r[name][1] for r in swept], [r[name] for r in single], rtol=2e-3, atol=1e-4, err_msg=name
+        )
+    assert not np.allclose([r["critic_loss"][0] for r in swept], [r["critic_loss"][1] for r in swept])
+    assert summary["coefs"] == [5e-3, 5e-1] and summary["finished"]
+    assert summary["results"]["0.5"]["final_eval_return"] == [swept[-1]["eval/episode_return"][1]]
+    assert len(summary["results"]["0.005"]["eval_return_curve"]) == len(summary["env_steps"]) == 2
+    again = bonus_sweep.main(["--algo", "minred", "--out", str(tmp_path / "sweep"), "--summarize-only"])
+    assert again["results"] == summary["results"] and again["wall_s"] is None
 
 
 @pytest.mark.slow
