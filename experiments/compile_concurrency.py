@@ -233,6 +233,9 @@ def main():
     ap.add_argument("--commit-abstract", action="store_true")
     ap.add_argument("overrides", nargs="*")
     a = ap.parse_args()
+    bad = [m for m in a.modes.split(",") if m not in ("seq", "thread", "pipe")]
+    if bad:
+        ap.error(f"--modes has {bad[0]!r}; allowed: seq, thread, pipe")
     if not a.overrides:
         ap.error("give the run's key=value overrides after --, e.g. -- env=ant")
     global COMMIT_ABSTRACT
@@ -256,8 +259,6 @@ def main():
     results, compiled_by_mode, fns_by_mode = {}, {}, {}
     for mode in a.modes.split(","):
         t, busy0, own0 = time.perf_counter(), system_busy_s(), time.process_time()
-        if mode not in ("seq", "thread", "pipe"):
-            raise SystemExit(f"error: --modes has {mode!r}; allowed: seq, thread, pipe")
         if mode == "seq":
             fns, compiled, rec = mode_seq(config, keys)
         elif mode == "thread":

@@ -2,18 +2,35 @@
 
     python experiments/plot_results.py results/ant_sac_vs_brax      # ours vs Brax SAC learning curves
     python experiments/plot_results.py results/<compare_algos folder> # one curve per algorithm
+    python experiments/plot_results.py results/<bonus_sweep folder>   # one curve per bonus coefficient
 
-A folder with `brax_metrics.jsonl` is an `ant_sac_vs_brax.py` result; otherwise every `<algo>/metrics.jsonl`
+A folder with `brax_metrics.jsonl` is an `ant_sac_vs_brax.py` result; one whose `summary.json` lists `coefs` is a
+`bonus_sweep.py` result (its `metrics.jsonl` holds coefficient-major runs); otherwise every `<algo>/metrics.jsonl`
 (from `compare_algos.py`) becomes one curve. Writes `learning_curves.png` into the folder.
 """
 
 from __future__ import annotations
 
+import json
 import sys
 from pathlib import Path
+from typing import Any
 
 from mnse_jax.metrics import read_metrics
 from mnse_jax.plotting import plot_learning_curves
+
+
+def sweep_runs(records: list[dict[str, Any]], coefs: list[float], seeds: int) -> dict[str, list[dict[str, Any]]]:
+    """Per coefficient, the records of its `seeds` runs (run i of a sweep has coefficient i // seeds)."""
+    out: dict[str, list[dict[str, Any]]] = {}
+    for i, coef in enumerate(coefs):
+        part = slice(i * seeds, (i + 1) * seeds)
+        out[f"bonus_coef={coef:g}"] = [
+            {"env_steps": r["env_steps"], "eval/episode_return": r["eval/episode_return"][part]}
+            for r in records
+            if "eval/episode_return" in r
+        ]
+    return out
 
 
 def main(folder: Path) -> Path:
@@ -27,10 +44,15 @@ def main(folder: Path) -> Path:
         ]
         runs = {"mnse_jax SAC": folder / "ours_metrics.jsonl", "Brax SAC (brax.training)": brax_records}
         title = "MJX ant, eap=1.0, matched settings, 1 seed each"
-    else:
-        runs = {p.parent.name: p for p in sorted(folder.glob("*/metrics.jsonl"))}
-        title = folder.name
-    return plot_learning_curves(runs, folder / "learning_curves.png", title=title)
+        return plot_learning_curves(runs, folder / "learning_curves.png", title=title)
+    summary = json.loads((folder / "summary.json").read_text()) if (folder / "summary.json").exists() else {}
+    if "coefs" in summary:
+        metrics = folder / "metrics.jsonl" if (folder / "metrics.jsonl").exists() else folder / "run" / "metrics.jsonl"
+        runs = sweep_runs(read_metrics(metrics), summary["coefs"], summary["config"]["seeds"])
+        title = f"{folder.parent.name}/{folder.name}: {summary['config']['algo']} bonus sweep"
+        return plot_learning_curves(runs, folder / "learning_curves.png", title=title, band="minmax")
+    runs = {p.parent.name: p for p in sorted(folder.glob("*/metrics.jsonl"))}
+    return plot_learning_curves(runs, folder / "learning_curves.png", title=folder.name)
 
 
 if __name__ == "__main__":

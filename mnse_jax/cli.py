@@ -16,7 +16,9 @@ from omegaconf.errors import OmegaConfBaseException
 from mnse_jax.config import PRESETS, ConfigError, TrainConfig
 
 FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
-RESUMABLE = frozenset({"resume", "total_steps", "progress", "compile_cache"})  # what `run` takes on resume
+RESUMABLE = frozenset(
+    {"resume", "total_steps", "progress", "compile_cache", "parallel_compile"}
+)  # what `run` takes on resume
 
 
 def _type_name(tp: Any) -> str:

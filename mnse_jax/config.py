@@ -59,6 +59,11 @@ class TrainConfig:
         "~/.cache/mnse_jax/xla",
         "persistent XLA compilation cache directory (a repeated configuration skips XLA compilation); null = off",
     )
+    parallel_compile: bool | None = _f(
+        None,
+        "XLA-compile the run's four programs concurrently in threads before the run starts (ant on a 16-core GPU "
+        "host: 73 s -> 37 s to compile); null = on unless the backend is CPU, where XLA already uses the cores",
+    )
     # --- SAC
     batch_size: int = _f(256, "minibatch size of every gradient update")
     buffer_size: int = _f(1_000_000, "replay capacity per seed (capped at total_steps)")

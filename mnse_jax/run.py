@@ -3,12 +3,14 @@
 The device runs whole chunks; between chunks the host writes a `metrics.jsonl` line, evaluates when due and saves
 an orbax checkpoint when due, at the end, and on Ctrl-C. Resuming restores the whole state (parameters, optimizer
 states, buffer, environment states, keys, counters), so a resumed run reproduces the uninterrupted one bit for bit
-on the same device.
+on the same device with the same executables (on the CPU always; on a GPU, XLA's autotuner may choose other
+kernels when a new process compiles again, concurrently even more so: see `compile_ahead`).
 """
 
 from __future__ import annotations
 
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -55,7 +57,7 @@ def load_config(run_dir: Path) -> TrainConfig:
 
 
 def resumed_config(saved: TrainConfig, given: TrainConfig, resume_dir: Path) -> TrainConfig:
-    """The saved configuration, with the new `total_steps`, `progress` and `compile_cache`.
+    """The saved configuration, with the new `total_steps`, `progress`, `compile_cache` and `parallel_compile`.
 
     The replay capacity is part of the saved state, so it is kept: a run extended on resume keeps the buffer it
     was started with (capacity = min(buffer_size, total steps) of the original run).
@@ -64,6 +66,7 @@ def resumed_config(saved: TrainConfig, given: TrainConfig, resume_dir: Path) -> 
         total_steps=given.total_steps,
         progress=given.progress,
         compile_cache=given.compile_cache,
+        parallel_compile=given.parallel_compile,
         resume=str(resume_dir),
         buffer_size=saved.buffer_capacity,
     )
@@ -156,6 +159,43 @@ def compile_trainer(trainer: Trainer) -> Compiled:
     )
 
 
+def _committed_spec(tree: Any) -> Any:
+    """Abstract values of `tree` placed on the default device, as the host loop's (and a restored) state is."""
+    device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
+    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=device), tree)
+
+
+def compile_ahead(fns: Compiled, keys: jax.Array, *, threads: int = 4) -> Compiled:
+    """The four executables, each XLA-compiled in a thread pool as soon as this thread has lowered it.
+
+    Tracing and lowering hold the GIL, XLA compilation releases it, so the compiles overlap each other and the
+    lowering of the next program; no program runs before all are compiled. On the 16-core H200 host this took MJX
+    ant from 72.9 s to 37.1 s (results/compile_concurrency/); on a 2-core CPU it gains nothing (XLA's CPU compiler
+    already uses both cores). The executables are returned and called directly: a jitted function would lower
+    again for arguments whose avals differ in detail (weak types, placement). Each takes the committed state that
+    the host loop passes (`commit`, or a restored checkpoint) and donates it where the jitted one does.
+    """
+    with ThreadPoolExecutor(max_workers=threads) as pool:
+        init = fns.init.lower(keys)
+        futures = {"init": pool.submit(init.compile)}
+        state = _committed_spec(init.out_info)
+        for name in ("prefill", "chunk", "evaluate"):
+            lowered = getattr(fns, name).lower(state)
+            futures[name] = pool.submit(lowered.compile)
+            if name == "prefill":
+                state = _committed_spec(lowered.out_info)
+            elif name == "chunk":
+                state = _committed_spec(lowered.out_info[0])  # (state, metrics)
+        return Compiled(**{name: future.result() for name, future in futures.items()})
+
+
+def parallel_compile_on(config: TrainConfig) -> bool:
+    """`config.parallel_compile`, with null meaning: on unless the default backend is the CPU."""
+    if config.parallel_compile is not None:
+        return config.parallel_compile
+    return jax.default_backend() != "cpu"
+
+
 def _host(metrics: dict[str, jax.Array], seeds: int) -> dict[str, Any]:
     """Per-seed values as a float (one seed) or a list of floats (several)."""
     out: dict[str, Any] = {}
@@ -198,6 +238,8 @@ def run(
     run_dir.mkdir(parents=True, exist_ok=True)
     trainer = trainer or make_trainer(config)
     fns = compile_trainer(trainer)
+    if parallel_compile_on(config):
+        fns = compile_ahead(fns, seed_keys(config))
     seeds = config.num_runs  # the leading axis of every leaf: seeds, times coefficients in a sweep
     ckpt = Checkpointer(run_dir / "checkpoints")
     start_chunk = 0

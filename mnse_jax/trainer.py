@@ -95,10 +95,8 @@ def make_evaluate(
     `state` needs `agent`, `obs_stats`, `eval_key` and `env_steps`; `norm(stats, raw obs)` is what the policy sees.
     """
 
-    def next_state_entropy(state: Any) -> jax.Array:
-        """kNN estimate of H(S_t+1 | S_t = s, pi) (Definition 4.1), averaged over fixed start states s."""
-        probe_key, sample_key = jax.random.split(jax.random.fold_in(state.eval_key, 7))
-        starts = jax.vmap(eval_env.reset)(jax.random.split(probe_key, config.nse_states))  # same every call
+    def next_state_entropy(state: Any, starts: State, sample_key: jax.Array) -> jax.Array:
+        """kNN estimate of H(S_t+1 | S_t = s, pi) (Definition 4.1), averaged over the fixed start states s."""
 
         def one_start(start: State, key: jax.Array) -> jax.Array:
             tiled = jax.tree.map(lambda x: jnp.broadcast_to(x, (config.nse_samples, *x.shape)), start)
@@ -111,7 +109,13 @@ def make_evaluate(
 
     def evaluate(state: Any) -> Metrics:
         eval_keys = jax.random.split(jax.random.fold_in(state.eval_key, state.env_steps), config.eval_episodes)
-        env_state = jax.vmap(eval_env.reset)(eval_keys)
+        probe_key, sample_key = jax.random.split(jax.random.fold_in(state.eval_key, 7))
+        probe_keys = jax.random.split(probe_key, config.nse_states)  # the same start states every call
+        # One reset for the evaluation episodes and the entropy's start states: each reset call site is another
+        # copy of the MJX code for XLA to compile.
+        reset = jax.vmap(eval_env.reset)(jnp.concatenate([eval_keys, probe_keys]))
+        env_state = jax.tree.map(lambda x: x[: config.eval_episodes], reset)
+        starts = jax.tree.map(lambda x: x[config.eval_episodes :], reset)
 
         def body(carry: tuple[State, jax.Array, jax.Array], _: None) -> tuple[Any, jax.Array]:
             env_state, alive, total = carry
@@ -131,7 +135,7 @@ def make_evaluate(
             "eval/episode_return_std": jnp.std(total),
             "eval/episode_length": counts[1] / config.eval_episodes,
             "eval/redundant_fraction": counts[0] / jnp.maximum(counts[1], 1.0),
-            "eval/next_state_entropy": next_state_entropy(state),
+            "eval/next_state_entropy": next_state_entropy(state, starts, sample_key),
         }
 
     return evaluate

@@ -113,3 +113,44 @@ def test_exploration_check_counts_lived_steps_and_ignores_the_actuator_at_zero_a
     assert zero[0]["episode_length"] == 20.0  # pointmass never terminates: every step is lived
     uniform = [exploration_check.check("pointmass", "saturation", eap, 1.0, 4, 20, 0) for eap in (1.0, 0.4)]
     assert uniform[0]["reward_per_step"] != uniform[1]["reward_per_step"]  # the actuator changes the applied action
+
+
+def test_plot_results_draws_one_curve_per_bonus_coefficient(tmp_path):
+    """A bonus_sweep folder: coefficient-major runs are split into one curve per coefficient."""
+    import plot_results
+
+    records = [
+        {"chunk": 1, "env_steps": 100, "critic_loss": [0.1] * 4},
+        {"chunk": 2, "env_steps": 200, "eval/episode_return": [1.0, 2.0, 30.0, 40.0]},
+    ]
+    runs = plot_results.sweep_runs(records, [0.005, 0.5], seeds=2)
+    assert runs == {
+        "bonus_coef=0.005": [{"env_steps": 200, "eval/episode_return": [1.0, 2.0]}],
+        "bonus_coef=0.5": [{"env_steps": 200, "eval/episode_return": [30.0, 40.0]}],
+    }
+    (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in records))
+    summary = {"coefs": [0.005, 0.5], "config": {"seeds": 2, "algo": "minred"}}
+    (tmp_path / "summary.json").write_text(json.dumps(summary))
+    png = plot_results.main(tmp_path)
+    assert png == tmp_path / "learning_curves.png" and png.stat().st_size > 1000
+
+
+@pytest.mark.slow
+def test_compile_concurrency_script_on_pointmass(tmp_path):
+    """The start-up measurement runs: every mode's executables agree bit for bit on the CPU, and with committed
+    abstract inputs the jitted functions reuse the ahead-of-time compiles (no second backend compile)."""
+    out = tmp_path / "cc.json"
+    env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
+    tiny = ["env=pointmass", "preset=smoke", "num_envs=8", "hidden=[16]", "learning_starts=64", "log_every=64"]
+    cmd = [sys.executable, str(EXPERIMENTS / "compile_concurrency.py"), "--modes", "seq,thread,pipe"]
+    cmd += ["--commit-abstract", "--reuse-check", "init,prefill,chunk,evaluate", "--json", str(out), "--", *tiny]
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    report = json.loads(out.read_text())
+    assert set(report["modes"]) == {"seq", "thread", "pipe"}
+    assert all(all(stages.values()) for stages in report["bitwise_equal_to_seq"].values())
+    assert {name: r["backend_compiles"] for name, r in report["reuse_check"].items()} == dict.fromkeys(
+        ("init", "prefill", "chunk", "evaluate"), 0
+    )
+    bad = subprocess.run([*cmd[:2], "--modes", "seq,fast", "--", *tiny], capture_output=True, text=True, env=env)
+    assert bad.returncode != 0 and "allowed: seq, thread, pipe" in bad.stderr + bad.stdout

@@ -13,6 +13,7 @@ import pytest
 
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.metrics import read_metrics
+from mnse_jax.run import commit as run_commit
 from mnse_jax.run import run
 
 TIMING_KEYS = {"env_steps_per_s", "time_s"}
@@ -49,6 +50,38 @@ def test_resume_equals_uninterrupted_run(tmp_path):
     assert strip_timing(read_metrics(tmp_path / "full" / "metrics.jsonl")) == strip_timing(
         read_metrics(tmp_path / "split" / "metrics.jsonl")
     )
+
+
+def test_parallel_compile_gives_the_same_run_and_resumes(tmp_path):
+    """Executables compiled ahead in threads train bit for bit like the lazily jitted ones, also after a resume."""
+    from mnse_jax.run import parallel_compile_on
+
+    config = tiny(seeds=2)
+    assert not parallel_compile_on(config)  # null: off on the CPU backend
+    assert parallel_compile_on(config.replace(parallel_compile=True))
+    plain = run(config.replace(parallel_compile=False), run_dir=tmp_path / "plain")
+    first = run(config.replace(parallel_compile=True), run_dir=tmp_path / "ahead", max_chunks=2)
+    assert first.chunks_done == 2
+    resumed = run(config.replace(parallel_compile=True, resume=str(tmp_path / "ahead")))
+    assert resumed.chunks_done == config.num_chunks
+    for a, b in zip(jax.tree.leaves(plain.state), jax.tree.leaves(resumed.state), strict=True):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    assert strip_timing(read_metrics(tmp_path / "plain" / "metrics.jsonl")) == strip_timing(
+        read_metrics(tmp_path / "ahead" / "metrics.jsonl")
+    )
+
+
+def test_compile_ahead_returns_executables_of_each_program():
+    from mnse_jax.run import compile_ahead, compile_trainer, seed_keys
+    from mnse_jax.trainer import make_trainer
+
+    config = tiny(seeds=2)
+    fns = compile_ahead(compile_trainer(make_trainer(config)), seed_keys(config), threads=2)
+    assert all(isinstance(f, jax.stages.Compiled) for f in (fns.init, fns.prefill, fns.chunk, fns.evaluate))
+    state = fns.prefill(run_commit(fns.init(seed_keys(config))))
+    state, metrics = fns.chunk(state)
+    assert np.asarray(metrics["env_steps"]).shape == (2,)
+    assert np.isfinite(np.asarray(fns.evaluate(state)["eval/episode_return"])).all()
 
 
 def test_resume_can_extend_a_run_and_keeps_its_buffer(tmp_path):
