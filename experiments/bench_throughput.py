@@ -35,13 +35,14 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_variants import pick, variant
 
+from mnse_jax import normalization
 from mnse_jax.agents import make_agent
 from mnse_jax.cli import FIELDS
 from mnse_jax.config import TrainConfig
 from mnse_jax.envs import make as make_env
 from mnse_jax.envs import spec
-from mnse_jax.run import commit, compile_trainer, seed_keys
-from mnse_jax.trainer import make_trainer
+from mnse_jax.run import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
+from mnse_jax.trainer import make_trainer, make_update_agent
 from mnse_jax.types import Transition
 
 # Default order: compile first, so its numbers are those of a cold process (as a user's first run); physics
@@ -358,6 +359,8 @@ def section_update(bench: Bench) -> None:
         for s in ints(a.update_seeds)
         for v in words(a.update_variants)
     ]
+    n = ints(a.train_num_envs)[0]
+    cases += [(f"{algo}/sampled{n}", lambda algo=algo: sampled_case(a, algo)) for algo in words(a.algos)]
     run_cases(bench, "update", cases)
 
 
@@ -433,6 +436,47 @@ def ours_case(a: argparse.Namespace, algo: str, n: int, ratio: float, seeds: int
         "init_compile_s": init_compile_s,
         "chunk_compile_s": chunk_compile_s,
         "memory": program_memory(chunk),
+    }
+
+
+def sampled_case(a: argparse.Namespace, algo: str) -> dict[str, Any]:
+    """The updates as the training program runs them, less the physics: `make_update_agent` on a full buffer.
+
+    The update half of the train section's first setting (its num_envs and ratio, 1 seed): minibatches sampled
+    from a buffer of `buffer_capacity` rows (zeros: the cost does not depend on the values), normalized, updated,
+    about `update_k` updates in a scan. Set beside the isolated update it shows what sampling and normalization
+    add; beside the train section, what acting, the physics and inserting add.
+    """
+    config = train_config(a, algo, ints(a.train_num_envs)[0], floats(a.ratios)[0], 1)
+    trainer = make_trainer(config)
+    fns, keys = compile_trainer(trainer), seed_keys(config)
+    init_key = _init_key(config)
+    if init_key not in INIT_CACHE:
+        INIT_CACHE[init_key], _ = compile_timed(fns.init, keys)
+    state = commit(INIT_CACHE[init_key](keys))
+    state = state.replace(buffer=state.buffer.replace(size=jnp.full_like(state.buffer.size, config.buffer_capacity)))
+    norm = lambda stats, obs: normalization.normalize(stats, obs, config.normalize_obs)  # as the trainer's
+    update_agent = make_update_agent(config, trainer.agent, norm)
+    vector_steps = max(1, math.ceil(a.update_k / config.updates_per_vector_step))
+
+    def steps(state: Any) -> Any:
+        def body(s: Any, _: None) -> tuple[Any, None]:
+            key, update_key = jax.random.split(s.key)
+            return update_agent(s.replace(key=key), update_key)[0], None
+
+        return jax.lax.scan(body, state, None, length=vector_steps)[0]
+
+    fn, compile_s = compile_timed(jax.jit(jax.vmap(steps), donate_argnums=0), state)
+    _, times = timed(fn, state, a.repeats)
+    updates = vector_steps * config.updates_per_vector_step
+    return {
+        "ms_per_update": 1e3 * median(times) / updates,
+        "updates_per_call": updates,
+        "updates_per_vector_step": config.updates_per_vector_step,
+        "buffer_rows": config.buffer_capacity,
+        "seeds": 1,
+        "times_s": times,
+        "compile_s": compile_s,
     }
 
 
@@ -579,9 +623,19 @@ def compile_case(a: argparse.Namespace, algo: str) -> dict[str, Any]:
     fns, keys = compile_trainer(trainer), seed_keys(config)
     rec["make_s"] = time.perf_counter() - start
     compile_s, run_s, memory = {}, {}, {}
+    # As `run` does: with parallel_compile on, all four are lowered in turn and compiled concurrently up front
+    # (one total, no per-program split); otherwise each is lowered and compiled just before its first call.
+    rec["parallel_compile"] = parallel_compile_on(config)
+    if rec["parallel_compile"]:
+        t = time.perf_counter()
+        fns = compile_ahead(fns, keys)
+        compile_s["all four, concurrently"] = time.perf_counter() - t
 
-    def stage(name: str, jitted: Any, arg: Any) -> Any:
-        compiled, compile_s[name] = compile_timed(jitted, arg)
+    def stage(name: str, program: Any, arg: Any) -> Any:
+        if rec["parallel_compile"]:
+            compiled = program
+        else:
+            compiled, compile_s[name] = compile_timed(program, arg)
         memory[name] = program_memory(compiled)
         t = time.perf_counter()
         out = jax.block_until_ready(compiled(arg))
@@ -642,6 +696,15 @@ def summarize(sections: dict[str, Any]) -> dict[str, Any]:
     for name in sections.get("seeds", {}):
         algo = name.split("/seeds")[0]
         out["seeds_speedup"][name] = div(sps("seeds", name), sps("seeds", f"{algo}/seeds1"))
+    update = sections.get("update", {})
+    for name, case in update.items():  # in-program sampling + normalization cost over the isolated update
+        algo, _, rest = name.partition("/")
+        if rest.startswith("sampled"):
+            isolated = update.get(f"{algo}/seeds1", {}).get("ms_per_update")
+            sampled = case.get("ms_per_update")
+            out.setdefault("sampled_minus_isolated_ms", {})[name] = (
+                sampled - isolated if sampled is not None and isolated is not None else None
+            )
     compiled = [c.get("startup_s") for k, c in sections.get("compile", {}).items() if k.startswith("sac/")]
     check = lambda v, ok: {"value": v, "met": None if v is None else bool(ok(v))}
     sac_brax = [v for k, v in out["ours_over_brax"].items() if k.startswith("sac/") and v is not None]

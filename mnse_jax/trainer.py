@@ -167,6 +167,29 @@ def scan_chunks(
     return jax.lax.scan(chunk_and_eval, state, jnp.arange(num_chunks))
 
 
+def make_update_agent(
+    config: TrainConfig, agent: Agent, norm: Callable[[normalization.RunningStats, jax.Array], jax.Array]
+) -> Callable[[TrainState, jax.Array], tuple[TrainState, Metrics]]:
+    """`update_agent(state, key)`: `updates_per_vector_step` updates on minibatches sampled from the buffer.
+
+    The update half of a training vector step (the benchmark also times it alone, without the physics).
+    """
+
+    def update_agent(state: TrainState, key: jax.Array) -> tuple[TrainState, Metrics]:
+        def one_update(agent_state: PyTree, update_key: jax.Array) -> tuple[PyTree, Metrics]:
+            sample_key, loss_key = jax.random.split(update_key)
+            batch = buffer_lib.sample(state.buffer, sample_key, config.batch_size)
+            batch = batch.replace(obs=norm(state.obs_stats, batch.obs), next_obs=norm(state.obs_stats, batch.next_obs))
+            return agent.update(agent_state, batch, loss_key)
+
+        keys = jax.random.split(key, config.updates_per_vector_step)
+        agent_state, metrics = jax.lax.scan(one_update, state.agent, keys, unroll=config.update_unroll)
+        new_state = state.replace(agent=agent_state, updates=state.updates + config.updates_per_vector_step)
+        return new_state, jax.tree.map(jnp.mean, metrics)
+
+    return update_agent
+
+
 def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env | None = None) -> Trainer:
     """Build the environment, the agent and the pure training functions for `config`."""
     if config.algo == "ppo":  # on-policy: its own rollout/epoch program, the same Trainer interface
@@ -246,19 +269,7 @@ def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env |
             metrics["inner_redundant_fraction"] = jnp.mean(redundant_mask(extras["e"], config.eap, actuator))
         return new_state, metrics
 
-    def update_agent(state: TrainState, key: jax.Array) -> tuple[TrainState, Metrics]:
-        """`updates_per_vector_step` gradient updates on fresh minibatches, in a scan."""
-
-        def one_update(agent_state: PyTree, update_key: jax.Array) -> tuple[PyTree, Metrics]:
-            sample_key, loss_key = jax.random.split(update_key)
-            batch = buffer_lib.sample(state.buffer, sample_key, config.batch_size)
-            batch = batch.replace(obs=norm(state.obs_stats, batch.obs), next_obs=norm(state.obs_stats, batch.next_obs))
-            return agent.update(agent_state, batch, loss_key)
-
-        keys = jax.random.split(key, config.updates_per_vector_step)
-        agent_state, metrics = jax.lax.scan(one_update, state.agent, keys, unroll=config.update_unroll)
-        new_state = state.replace(agent=agent_state, updates=state.updates + config.updates_per_vector_step)
-        return new_state, jax.tree.map(jnp.mean, metrics)
+    update_agent = make_update_agent(config, agent, norm)
 
     def prefill(state: TrainState) -> TrainState:
         def body(state: TrainState, _: None) -> tuple[TrainState, None]:

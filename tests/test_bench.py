@@ -42,8 +42,14 @@ def test_summarize_ratios_and_targets_from_hand_numbers():
             "mnse/seeds16": {"env_steps_per_s": 100_000.0},
         },
         "compile": {"sac/ant": {"startup_s": 31.5}, "mnse/ant": {"startup_s": 12.0}},
+        "update": {
+            "sac/seeds1": {"ms_per_update": 0.12},
+            "sac/sampled128": {"ms_per_update": 0.14},
+            "mnse/sampled128": {"ms_per_update": 0.3},  # no isolated 1-seed MNSE case
+        },
     }
     s = bench_lib.summarize(sections)
+    assert s["sampled_minus_isolated_ms"] == {"sac/sampled128": pytest.approx(0.02), "mnse/sampled128": None}
     assert s["ours_over_brax"]["sac/128/0.25"] == pytest.approx(3.0)
     assert s["ours_over_brax"]["mnse/128/0.25"] == pytest.approx(2.5)
     assert s["ours_over_brax"]["sac/1024/1"] is None  # Brax skipped there
@@ -169,6 +175,10 @@ def test_quick_benchmark_writes_every_section(tmp_path, capsys):
     for name in ("unroll4", "cmdbuf_none"):
         case = s["update"][f"sac/seeds2/{name}"]
         assert case["variant"] == name and case["ms_per_update"] > 0 and case["seeds"] == 2, case
+    # The in-program update without physics, beside the isolated one (`train_num_envs` 8 in --quick).
+    sampled = s["update"]["sac/sampled8"]
+    assert sampled["ms_per_update"] > 0 and sampled["updates_per_call"] % sampled["updates_per_vector_step"] == 0
+    assert written["summary"]["sampled_minus_isolated_ms"] == {"sac/sampled8": None}  # no 1-seed isolated case
     train = s["train"]["sac/8/0.25"]
     assert train["env_steps_per_s"] > 0 and train["updates_per_chunk"] == train["env_steps_per_chunk"] // 4
     # The quick train variant, per algo that ran (`--algos sac`: no mnse cases), beside its base.
@@ -188,3 +198,18 @@ def test_quick_benchmark_writes_every_section(tmp_path, capsys):
     assert set(written["summary"]["targets"]) == set(bench_lib.summarize({})["targets"])
     table = capsys.readouterr().out
     assert "env steps/s" in table and "sac/8/0.25" in table and "targets:" in table
+
+
+@pytest.mark.slow
+def test_quick_compile_section_follows_the_parallel_compile_path(tmp_path):
+    """With parallel_compile on (the GPU default), the compile case compiles all four up front, as `run` does."""
+    out = tmp_path / "bench"
+    argv = ["--quick", "--skip-brax", "--algos", "sac", "--sections", "compile", "--set", "parallel_compile=True"]
+    written = bench_lib.main([*argv, "--out", str(out)])
+    comp = written["sections"]["compile"]["sac/pointmass"]
+    assert comp["parallel_compile"] is True
+    assert list(comp["compile_s_by_program"]) == ["all four, concurrently"]
+    assert (
+        comp["run_s_by_program"].keys() == comp["memory_by_program"].keys() == {"init", "prefill", "chunk", "evaluate"}
+    )
+    assert comp["to_first_eval_s"] >= comp["startup_s"] > comp["compile_s"] > 0
