@@ -16,9 +16,8 @@ from omegaconf.errors import OmegaConfBaseException
 from mnse_jax.config import PRESETS, ConfigError, TrainConfig
 
 FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
-RESUMABLE = frozenset(
-    {"resume", "total_steps", "progress", "compile_cache", "parallel_compile"}
-)  # what `run` takes on resume
+# What `run` takes on resume: keys that do not change what the run computes.
+RESUMABLE = frozenset({"resume", "total_steps", "progress", "compile_cache", "parallel_compile"})
 
 
 def _type_name(tp: Any) -> str:

@@ -10,13 +10,11 @@ kernels when a new process compiles again, concurrently even more so: see `compi
 from __future__ import annotations
 
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 from omegaconf import OmegaConf
 
@@ -24,6 +22,7 @@ from mnse_jax.checkpoint import Checkpointer
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.interrupt import GracefulInterrupt
 from mnse_jax.metrics import MetricsWriter, drop_records_after, read_metrics
+from mnse_jax.programs import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
 from mnse_jax.trainer import Trainer, TrainState, make_trainer
 
 CONFIG_FILE = "config.yaml"
@@ -107,93 +106,6 @@ def enable_compile_cache(path: str | None) -> bool:
         ) from err
     jax.config.update("jax_compilation_cache_dir", str(directory))
     return True
-
-
-def seed_keys(config: TrainConfig) -> jax.Array:
-    """(num_runs, 2) keys; seed i of a vmapped run is the same key as a single run with seed + i.
-
-    In a `bonus_coefs` sweep the seeds repeat for every coefficient (coefficient-major, see `TrainConfig.run_seeds`).
-    """
-    return jnp.stack([jax.random.PRNGKey(s) for s in config.run_seeds])
-
-
-@dataclass(frozen=True)
-class Compiled:
-    """The trainer's functions vmapped over seeds and jitted; the chunk donates its input state."""
-
-    init: Any
-    prefill: Any
-    chunk: Any
-    evaluate: Any
-
-
-def commit(tree: Any) -> Any:
-    """Place every leaf on the default device explicitly, as a restored checkpoint is.
-
-    jit caches committed and uncommitted arguments separately; committing the fresh state too means the chunk
-    program is traced once, also across a resume.
-    """
-    return jax.device_put(tree, jax.devices()[0])
-
-
-def _init_runs(trainer: Trainer) -> Any:
-    """`init(keys)` of every run: in a `bonus_coefs` sweep run i's agent gets its own `bonus_coef` leaf."""
-    coefs = trainer.config.run_bonus_coefs
-    if coefs is None:
-        return jax.vmap(trainer.init)
-
-    def init_with_coef(key: jax.Array, coef: jax.Array) -> TrainState:
-        state = trainer.init(key)
-        return state.replace(agent=state.agent.replace(bonus_coef=coef))
-
-    per_run = jnp.asarray(coefs, jnp.float32)  # (num_runs,)
-    return lambda keys: jax.vmap(init_with_coef)(keys, per_run)
-
-
-def compile_trainer(trainer: Trainer) -> Compiled:
-    return Compiled(
-        init=jax.jit(_init_runs(trainer)),
-        prefill=jax.jit(jax.vmap(trainer.prefill), donate_argnums=0),
-        chunk=jax.jit(jax.vmap(trainer.train_chunk), donate_argnums=0),
-        evaluate=jax.jit(jax.vmap(trainer.evaluate)),
-    )
-
-
-def _committed_spec(tree: Any) -> Any:
-    """Abstract values of `tree` placed on the default device, as the host loop's (and a restored) state is."""
-    device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
-    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=device), tree)
-
-
-def compile_ahead(fns: Compiled, keys: jax.Array, *, threads: int = 4) -> Compiled:
-    """The four executables, each XLA-compiled in a thread pool as soon as this thread has lowered it.
-
-    Tracing and lowering hold the GIL, XLA compilation releases it, so the compiles overlap each other and the
-    lowering of the next program; no program runs before all are compiled. On the 16-core H200 host this took MJX
-    ant from 72.9 s to 37.1 s (results/compile_concurrency/); on a 2-core CPU it gains nothing (XLA's CPU compiler
-    already uses both cores). The executables are returned and called directly: a jitted function would lower
-    again for arguments whose avals differ in detail (weak types, placement). Each takes the committed state that
-    the host loop passes (`commit`, or a restored checkpoint) and donates it where the jitted one does.
-    """
-    with ThreadPoolExecutor(max_workers=threads) as pool:
-        init = fns.init.lower(keys)
-        futures = {"init": pool.submit(init.compile)}
-        state = _committed_spec(init.out_info)
-        for name in ("prefill", "chunk", "evaluate"):
-            lowered = getattr(fns, name).lower(state)
-            futures[name] = pool.submit(lowered.compile)
-            if name == "prefill":
-                state = _committed_spec(lowered.out_info)
-            elif name == "chunk":
-                state = _committed_spec(lowered.out_info[0])  # (state, metrics)
-        return Compiled(**{name: future.result() for name, future in futures.items()})
-
-
-def parallel_compile_on(config: TrainConfig) -> bool:
-    """`config.parallel_compile`, with null meaning: on unless the default backend is the CPU."""
-    if config.parallel_compile is not None:
-        return config.parallel_compile
-    return jax.default_backend() != "cpu"
 
 
 def _host(metrics: dict[str, jax.Array], seeds: int) -> dict[str, Any]:
