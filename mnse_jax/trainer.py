@@ -95,13 +95,17 @@ def make_evaluate(
     `state` needs `agent`, `obs_stats`, `eval_key` and `env_steps`; `norm(stats, raw obs)` is what the policy sees.
     """
 
+    # Jitted once, so every call site below reuses one Python trace of the MJX code per state shape (vmap batches
+    # the traced program); XLA still compiles each call site.
+    eval_reset, eval_step = jax.jit(eval_env.reset), jax.jit(eval_env.step)
+
     def next_state_entropy(state: Any, starts: State, sample_key: jax.Array) -> jax.Array:
         """kNN estimate of H(S_t+1 | S_t = s, pi) (Definition 4.1), averaged over the fixed start states s."""
 
         def one_start(start: State, key: jax.Array) -> jax.Array:
             tiled = jax.tree.map(lambda x: jnp.broadcast_to(x, (config.nse_samples, *x.shape)), start)
             action, _ = agent.act(state.agent, norm(state.obs_stats, tiled.obs), key)
-            nxt = jax.vmap(eval_env.step)(tiled, action)
+            nxt = jax.vmap(eval_step)(tiled, action)
             return knn_entropy(nxt.obs, k=3, min_dist=1e-6)
 
         keys = jax.random.split(jax.random.fold_in(sample_key, state.env_steps), config.nse_states)
@@ -113,14 +117,14 @@ def make_evaluate(
         probe_keys = jax.random.split(probe_key, config.nse_states)  # the same start states every call
         # One reset for the evaluation episodes and the entropy's start states: each reset call site is another
         # copy of the MJX code for XLA to compile.
-        reset = jax.vmap(eval_env.reset)(jnp.concatenate([eval_keys, probe_keys]))
+        reset = jax.vmap(eval_reset)(jnp.concatenate([eval_keys, probe_keys]))
         env_state = jax.tree.map(lambda x: x[: config.eval_episodes], reset)
         starts = jax.tree.map(lambda x: x[config.eval_episodes :], reset)
 
         def body(carry: tuple[State, jax.Array, jax.Array], _: None) -> tuple[Any, jax.Array]:
             env_state, alive, total = carry
             action = agent.mode(state.agent, norm(state.obs_stats, env_state.obs))
-            nxt = jax.vmap(eval_env.step)(env_state, action)
+            nxt = jax.vmap(eval_step)(env_state, action)
             total = total + alive * nxt.reward
             redundant = jnp.sum(alive * nxt.info["redundant_fraction"])
             return (nxt, alive * (1.0 - nxt.done), total), jnp.stack([redundant, jnp.sum(alive)])
@@ -200,7 +204,7 @@ def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env |
     obs_size, act_size = spec(env)
     agent = make_agent(config, obs_size, act_size)
     n_envs = config.num_envs
-    reset_fn, step_fn = jax.vmap(env.reset), jax.vmap(env.step)
+    reset_fn, step_fn = jax.vmap(jax.jit(env.reset)), jax.vmap(jax.jit(env.step))  # one trace: prefill, chunk
     actuator = DEFAULT_ACTUATOR[config.env] if config.actuator == "default" else config.actuator
 
     def norm(stats: normalization.RunningStats, obs: jax.Array) -> jax.Array:
