@@ -35,7 +35,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_variants import pick, variant
 
-from mnse_jax import normalization
 from mnse_jax.agents import make_agent
 from mnse_jax.cli import FIELDS
 from mnse_jax.config import TrainConfig
@@ -406,6 +405,15 @@ def _init_key(config: TrainConfig) -> TrainConfig:
     return config.replace(updates_per_step=1.0, log_every=n, eval_every=n, checkpoint_every=n)
 
 
+def cached_init(config: TrainConfig, fns: Any, keys: jax.Array) -> tuple[Any, float | None]:
+    """The compiled init program of `config`, compiled here on first use; (program, compile seconds or None)."""
+    init_key = _init_key(config)
+    if init_key in INIT_CACHE:
+        return INIT_CACHE[init_key], None
+    INIT_CACHE[init_key], compile_s = compile_timed(fns.init, keys)
+    return INIT_CACHE[init_key], compile_s
+
+
 def ours_case(a: argparse.Namespace, algo: str, n: int, ratio: float, seeds: int, name: str = "base") -> dict:
     """Our compiled chunk (the program `mnse_jax.run` runs), vmapped over seeds, timed after a warm-up chunk.
 
@@ -417,10 +425,8 @@ def ours_case(a: argparse.Namespace, algo: str, n: int, ratio: float, seeds: int
     t = time.perf_counter()
     trainer = make_trainer(config)
     fns, keys, make_s = compile_trainer(trainer), seed_keys(config), time.perf_counter() - t
-    init_compile_s, init_key = None, _init_key(config)
-    if init_key not in INIT_CACHE:
-        INIT_CACHE[init_key], init_compile_s = compile_timed(fns.init, keys)
-    state = jax.block_until_ready(commit(INIT_CACHE[init_key](keys)))
+    init, init_compile_s = cached_init(config, fns, keys)
+    state = jax.block_until_ready(commit(init(keys)))
     chunk, chunk_compile_s = compile_timed(fns.chunk, state, options=var.compiler_options)
     _, times = timed(lambda s: chunk(s)[0], state, a.repeats)
     updates = config.steps_per_chunk * config.updates_per_vector_step
@@ -450,13 +456,9 @@ def sampled_case(a: argparse.Namespace, algo: str) -> dict[str, Any]:
     config = train_config(a, algo, ints(a.train_num_envs)[0], floats(a.ratios)[0], 1)
     trainer = make_trainer(config)
     fns, keys = compile_trainer(trainer), seed_keys(config)
-    init_key = _init_key(config)
-    if init_key not in INIT_CACHE:
-        INIT_CACHE[init_key], _ = compile_timed(fns.init, keys)
-    state = commit(INIT_CACHE[init_key](keys))
+    state = commit(cached_init(config, fns, keys)[0](keys))
     state = state.replace(buffer=state.buffer.replace(size=jnp.full_like(state.buffer.size, config.buffer_capacity)))
-    norm = lambda stats, obs: normalization.normalize(stats, obs, config.normalize_obs)  # as the trainer's
-    update_agent = make_update_agent(config, trainer.agent, norm)
+    update_agent = make_update_agent(config, trainer.agent)
     vector_steps = max(1, math.ceil(a.update_k / config.updates_per_vector_step))
 
     def steps(state: Any) -> Any:

@@ -34,7 +34,7 @@ import jax
 import numpy as np
 
 from mnse_jax.cli import parse_args
-from mnse_jax.programs import commit, compile_trainer, seed_keys
+from mnse_jax.programs import commit, committed_spec, compile_trainer, seed_keys
 from mnse_jax.trainer import make_trainer
 
 PROGRAMS = ("init", "prefill", "chunk", "evaluate")
@@ -60,15 +60,10 @@ def lower_one(fns, name, arg):
 COMMIT_ABSTRACT = False  # --commit-abstract: lower prefill/chunk/evaluate for committed args, as run.py passes
 
 
-def committed(tree):
-    dev = jax.sharding.SingleDeviceSharding(jax.devices()[0])
-    return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=dev, weak_type=x.weak_type), tree)
-
-
 def next_arg(name, lowered):
     out = lowered.out_info
     out = out[0] if name == "chunk" else out  # chunk returns (state, metrics)
-    return committed(out) if COMMIT_ABSTRACT else out
+    return committed_spec(out) if COMMIT_ABSTRACT else out
 
 
 def lower_all(fns, keys):

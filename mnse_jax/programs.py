@@ -7,6 +7,7 @@ loop (`mnse_jax.run`) and the benchmark both build their programs here.
 
 from __future__ import annotations
 
+from collections.abc import Collection
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from typing import Any
@@ -68,13 +69,13 @@ def compile_trainer(trainer: Trainer) -> Compiled:
     )
 
 
-def _committed_spec(tree: Any) -> Any:
+def committed_spec(tree: Any) -> Any:
     """Abstract values of `tree` placed on the default device, as the host loop's (and a restored) state is."""
     device = jax.sharding.SingleDeviceSharding(jax.devices()[0])
     return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=device), tree)
 
 
-def compile_ahead(fns: Compiled, keys: jax.Array, *, threads: int = 4) -> Compiled:
+def compile_ahead(fns: Compiled, keys: jax.Array, *, threads: int = 4, skip: Collection[str] = ()) -> Compiled:
     """The four executables, each XLA-compiled in a thread pool as soon as this thread has lowered it.
 
     Tracing and lowering hold the GIL, XLA compilation releases it, so the compiles overlap each other and the
@@ -83,19 +84,19 @@ def compile_ahead(fns: Compiled, keys: jax.Array, *, threads: int = 4) -> Compil
     already uses both cores). The executables are returned and called directly: a jitted function would lower
     again for arguments whose avals differ in detail (weak types, placement). Each takes the committed state that
     the host loop passes (`commit`, or a restored checkpoint) and donates it where the jitted one does.
+
+    Programs named in `skip` (a resumed run never calls `init` or `prefill`) are lowered, for the avals of the
+    next, but not compiled: they stay the jitted functions of `fns`.
     """
     with ThreadPoolExecutor(max_workers=threads) as pool:
-        init = fns.init.lower(keys)
-        futures = {"init": pool.submit(init.compile)}
-        state = _committed_spec(init.out_info)
-        for name in ("prefill", "chunk", "evaluate"):
-            lowered = getattr(fns, name).lower(state)
-            futures[name] = pool.submit(lowered.compile)
-            if name == "prefill":
-                state = _committed_spec(lowered.out_info)
-            elif name == "chunk":
-                state = _committed_spec(lowered.out_info[0])  # (state, metrics)
-        return Compiled(**{name: future.result() for name, future in futures.items()})
+        programs, arg = {}, keys
+        for name in ("init", "prefill", "chunk", "evaluate"):
+            jitted = getattr(fns, name)
+            lowered = jitted.lower(arg)
+            programs[name] = jitted if name in skip else pool.submit(lowered.compile)
+            out = lowered.out_info[0] if name == "chunk" else lowered.out_info  # chunk: (state, metrics)
+            arg = committed_spec(out)
+        return Compiled(**{name: p if name in skip else p.result() for name, p in programs.items()})
 
 
 def parallel_compile_on(config: TrainConfig) -> bool:

@@ -149,13 +149,14 @@ def run(
         )
     run_dir.mkdir(parents=True, exist_ok=True)
     trainer = trainer or make_trainer(config)
+    ckpt = Checkpointer(run_dir / "checkpoints")
+    restoring = resume_dir is not None and ckpt.latest_step() is not None
     fns = compile_trainer(trainer)
     if parallel_compile_on(config):
-        fns = compile_ahead(fns, seed_keys(config))
+        fns = compile_ahead(fns, seed_keys(config), skip=("init", "prefill") if restoring else ())
     seeds = config.num_runs  # the leading axis of every leaf: seeds, times coefficients in a sweep
-    ckpt = Checkpointer(run_dir / "checkpoints")
     start_chunk = 0
-    if resume_dir is not None and ckpt.latest_step() is not None:
+    if restoring:
         abstract = jax.eval_shape(jax.vmap(trainer.init), seed_keys(config))
         start_chunk = int(ckpt.latest_step())
         try:

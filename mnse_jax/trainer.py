@@ -171,13 +171,23 @@ def scan_chunks(
     return jax.lax.scan(chunk_and_eval, state, jnp.arange(num_chunks))
 
 
+def observation_norm(config: TrainConfig) -> Callable[[normalization.RunningStats, jax.Array], jax.Array]:
+    """`norm(stats, raw obs)`: what the off-policy agents see (the running normalization, if `normalize_obs`)."""
+
+    def norm(stats: normalization.RunningStats, obs: jax.Array) -> jax.Array:
+        return normalization.normalize(stats, obs, config.normalize_obs)
+
+    return norm
+
+
 def make_update_agent(
-    config: TrainConfig, agent: Agent, norm: Callable[[normalization.RunningStats, jax.Array], jax.Array]
+    config: TrainConfig, agent: Agent
 ) -> Callable[[TrainState, jax.Array], tuple[TrainState, Metrics]]:
     """`update_agent(state, key)`: `updates_per_vector_step` updates on minibatches sampled from the buffer.
 
     The update half of a training vector step (the benchmark also times it alone, without the physics).
     """
+    norm = observation_norm(config)
 
     def update_agent(state: TrainState, key: jax.Array) -> tuple[TrainState, Metrics]:
         def one_update(agent_state: PyTree, update_key: jax.Array) -> tuple[PyTree, Metrics]:
@@ -207,8 +217,7 @@ def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env |
     reset_fn, step_fn = jax.vmap(jax.jit(env.reset)), jax.vmap(jax.jit(env.step))  # one trace: prefill, chunk
     actuator = DEFAULT_ACTUATOR[config.env] if config.actuator == "default" else config.actuator
 
-    def norm(stats: normalization.RunningStats, obs: jax.Array) -> jax.Array:
-        return normalization.normalize(stats, obs, config.normalize_obs)
+    norm = observation_norm(config)
 
     def init(key: jax.Array) -> TrainState:
         agent_key, env_key, eval_key, key = jax.random.split(key, 4)
@@ -273,7 +282,7 @@ def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env |
             metrics["inner_redundant_fraction"] = jnp.mean(redundant_mask(extras["e"], config.eap, actuator))
         return new_state, metrics
 
-    update_agent = make_update_agent(config, agent, norm)
+    update_agent = make_update_agent(config, agent)
 
     def prefill(state: TrainState) -> TrainState:
         def body(state: TrainState, _: None) -> tuple[TrainState, None]:

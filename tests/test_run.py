@@ -82,6 +82,10 @@ def test_compile_ahead_returns_executables_of_each_program():
     state, metrics = fns.chunk(state)
     assert np.asarray(metrics["env_steps"]).shape == (2,)
     assert np.isfinite(np.asarray(fns.evaluate(state)["eval/episode_return"])).all()
+    resumed = compile_ahead(compile_trainer(make_trainer(config)), seed_keys(config), skip=("init", "prefill"))
+    assert not isinstance(resumed.init, jax.stages.Compiled) and not isinstance(resumed.prefill, jax.stages.Compiled)
+    assert isinstance(resumed.chunk, jax.stages.Compiled) and isinstance(resumed.evaluate, jax.stages.Compiled)
+    state, _ = resumed.chunk(state)  # the skipped programs still give the avals the others were compiled for
 
 
 def test_resume_can_extend_a_run_and_keeps_its_buffer(tmp_path):
