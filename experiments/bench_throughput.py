@@ -34,6 +34,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_variants import pick, variant
+from profile_summary import profiled
 
 from mnse_jax.agents import make_agent
 from mnse_jax.cli import FIELDS
@@ -161,6 +162,13 @@ def compile_timed(jitted: Any, *args: Any, options: dict[str, Any] | None = None
     t = time.perf_counter()
     compiled = jitted.lower(*args).compile(compiler_options=options or None)
     return compiled, time.perf_counter() - t
+
+
+def maybe_profile(a: argparse.Namespace, fn: Callable[[Any], Any], carry: Any, updates: int) -> dict[str, Any]:
+    """With `--profile`: {"profile": one more call traced, per update (profile_summary.py)}; else {}."""
+    if not a.profile:
+        return {}
+    return {"profile": profiled(fn, carry, updates)[1]}
 
 
 def program_memory(compiled: Any) -> dict[str, int] | None:
@@ -330,9 +338,11 @@ def update_case(a: argparse.Namespace, algo: str, seeds: int, name: str = "base"
     fn, compile_s = compile_timed(
         jax.jit(jax.vmap(k_updates), donate_argnums=0), states, batches, keys, options=var.compiler_options
     )
-    _, times = timed(lambda s: fn(s, batches, keys)[0], states, a.repeats)
+    step = lambda s: fn(s, batches, keys)[0]
+    states, times = timed(step, states, a.repeats)
     ms = 1e3 * median(times) / a.update_k
     return {
+        **maybe_profile(a, step, states, a.update_k),
         "ms_per_update": ms,
         "ms_per_update_per_seed": ms / seeds,
         "seeds": seeds,
@@ -428,9 +438,11 @@ def ours_case(a: argparse.Namespace, algo: str, n: int, ratio: float, seeds: int
     init, init_compile_s = cached_init(config, fns, keys)
     state = jax.block_until_ready(commit(init(keys)))
     chunk, chunk_compile_s = compile_timed(fns.chunk, state, options=var.compiler_options)
-    _, times = timed(lambda s: chunk(s)[0], state, a.repeats)
+    step = lambda s: chunk(s)[0]
+    state, times = timed(step, state, a.repeats)
     updates = config.steps_per_chunk * config.updates_per_vector_step
     return {
+        **maybe_profile(a, step, state, updates),
         "env_steps_per_s": config.chunk_env_steps * seeds / median(times),
         "ms_per_update": 1e3 * median(times) / updates,
         "times_s": times,
@@ -469,9 +481,10 @@ def sampled_case(a: argparse.Namespace, algo: str) -> dict[str, Any]:
         return jax.lax.scan(body, state, None, length=vector_steps)[0]
 
     fn, compile_s = compile_timed(jax.jit(jax.vmap(steps), donate_argnums=0), state)
-    _, times = timed(fn, state, a.repeats)
+    state, times = timed(fn, state, a.repeats)
     updates = vector_steps * config.updates_per_vector_step
     return {
+        **maybe_profile(a, fn, state, updates),
         "ms_per_update": 1e3 * median(times) / updates,
         "updates_per_call": updates,
         "updates_per_vector_step": config.updates_per_vector_step,
@@ -774,6 +787,7 @@ def parse(argv: list[str] | None) -> argparse.Namespace:
     p.add_argument("--quick", action="store_true", help="tiny CPU variant on pointmass (defaults in QUICK)")
     p.add_argument("--sections", default=",".join(SECTIONS), help=f"comma list, run in order, of {SECTIONS}")
     p.add_argument("--skip-brax", action="store_true", help="no Brax SAC baseline in the train section")
+    p.add_argument("--profile", action="store_true", help="trace one more call of each update/train case")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="TrainConfig override for our programs")
     for name, value in FULL.items():
         kind = type(value) if not isinstance(value, str) else str

@@ -213,3 +213,29 @@ def test_quick_compile_section_follows_the_parallel_compile_path(tmp_path):
         comp["run_s_by_program"].keys() == comp["memory_by_program"].keys() == {"init", "prefill", "chunk", "evaluate"}
     )
     assert comp["to_first_eval_s"] >= comp["startup_s"] > comp["compile_s"] > 0
+
+
+def test_profile_summary_counts_per_unit_from_hand_events():
+    import profile_summary
+
+    lines = {"gpu / stream": [("gemm", 3000.0), ("fusion", 1000.0), ("gemm", 1000.0), ("fusion", 1000.0)], "x": []}
+    got = profile_summary.summarize_lines(lines, units=2, top=1)
+    assert got.keys() == {"gpu / stream"}  # empty lines are left out
+    line = got["gpu / stream"]
+    assert line["events_per_unit"] == 2.0 and line["busy_ms_per_unit"] == pytest.approx(3e-3)
+    assert line["distinct_names"] == 2
+    assert line["top"] == [{"name": "gemm", "count_per_unit": 1.0, "ms_per_unit": pytest.approx(2e-3)}]
+    with pytest.raises(ValueError, match="units=0"):
+        profile_summary.profiled(lambda c: c, 0, units=0)
+
+
+@pytest.mark.slow
+def test_quick_update_section_with_profile_traces_each_case(tmp_path):
+    """`--profile` traces one more call per case; on the CPU the XLA threads of the host plane are summarized."""
+    argv = ["--quick", "--skip-brax", "--algos", "sac", "--sections", "update", "--update-variants", "", "--profile"]
+    written = bench_lib.main([*argv, "--out", str(tmp_path)])
+    for name in ("sac/seeds1", "sac/sampled8"):
+        profile = written["sections"]["update"][name]["profile"]
+        assert profile["units_per_call"] == written["sections"]["update"][name]["updates_per_call"]
+        assert profile["lines"], profile  # at least one line with events
+        assert all(line["events_per_unit"] > 0 and line["top"] for line in profile["lines"].values())

@@ -41,11 +41,31 @@ def test_sample_only_from_filled_rows():
 
 
 def test_add_is_in_place_in_compiled_program():
-    """The insert lowers to a scatter (no full-buffer copy such as a concatenate or a roll)."""
+    """The insert lowers to one scatter (no full-buffer copy such as a concatenate or a roll of 1000 rows)."""
     buf = buffer_lib.init({"x": jnp.zeros(2), "id": jnp.zeros(())}, capacity=1000)
     hlo = jax.jit(buffer_lib.add, donate_argnums=0).lower(buf, items(0, 8)).as_text()
-    assert "scatter" in hlo
-    assert "concatenate" not in hlo
+    assert hlo.count('"stablehlo.scatter"(') == 1
+    full = [line for line in hlo.splitlines() if "tensor<1000x3xf32>" in line.split("->")[-1]]
+    assert not any("concatenate" in line or "slice" in line for line in full), full
+
+
+def test_rows_pack_every_field_and_restore_dtypes():
+    """One row per item; fields come back in their shapes and dtypes, with leading axes (e.g. vmapped seeds)."""
+    example = {"a": jnp.zeros((2, 3)), "n": jnp.zeros((), jnp.int32), "b": jnp.zeros(())}
+    buf = buffer_lib.init(example, capacity=4)
+    assert buf.rows.shape == (4, 8) and buf.rows.dtype == jnp.float32
+    batch = {"a": jnp.arange(12.0).reshape(2, 2, 3), "n": jnp.array([7, 9], jnp.int32), "b": jnp.array([0.5, 1.5])}
+    buf = jax.jit(buffer_lib.add)(buf, batch)
+    out = buffer_lib.sample(buf, jax.random.PRNGKey(1), 16)
+    assert out["n"].dtype == jnp.int32 and out["a"].shape == (16, 2, 3)
+    for i in range(16):  # every sampled item is one of the two stored ones, whole
+        j = 0 if int(out["n"][i]) == 7 else 1
+        np.testing.assert_array_equal(out["a"][i], batch["a"][j])
+        assert float(out["b"][i]) == float(batch["b"][j])
+    stacked = jax.vmap(lambda _: buf)(jnp.arange(3))  # (3, capacity, width) rows unpack with the seed axis
+    assert stacked.data["a"].shape == (3, 4, 2, 3)
+    with pytest.raises(ValueError, match="no array fields"):
+        buffer_lib.init({}, capacity=4)
 
 
 def test_bad_capacity_and_oversized_batch():
