@@ -52,8 +52,16 @@ def knot_values(theta: jax.Array) -> jax.Array:
 
 
 def _gather(table: jax.Array, idx: jax.Array) -> jax.Array:
-    """table (act_dim, K), idx (..., act_dim) int -> table[d, idx[..., d]] with shape (..., act_dim)."""
-    return table[jnp.arange(table.shape[0]), idx]
+    """table (act_dim, K), idx (..., act_dim) int -> table[d, idx[..., d]] with shape (..., act_dim).
+
+    Written as a masked sum over K, not an indexed gather, for its gradient w.r.t. `table`: a gather's is a
+    scatter-add of every batch row into act_dim * K cells, whose atomic adds serialize on a GPU when many rows
+    fall in the same segment (saturated actions do: 72-79 us per MNSE update on an H100, a quarter of the update;
+    docs/performance.md, attempt 10) and sum in no fixed order. The masked sum's gradient is a dense reduction.
+    The value is exact: one selected entry plus zeros.
+    """
+    hit = idx[..., None] == jnp.arange(table.shape[-1])  # (..., act_dim, K)
+    return jnp.sum(jnp.where(hit, table, 0.0), axis=-1)
 
 
 def _x_bin(e: jax.Array, n: int) -> tuple[jax.Array, jax.Array]:

@@ -60,9 +60,10 @@ def _check_logits(logits: jax.Array, e: jax.Array) -> None:
 def log_prob_per_dim(logits: jax.Array, e: jax.Array) -> jax.Array:
     """log softmax(logits_d)[bin_d(e_d)] for each dimension. (..., act_dim), all <= 0."""
     _check_logits(logits, e)
-    idx = bin_index(e, logits.shape[-1])
-    logp = jax.nn.log_softmax(logits, axis=-1)
-    return jnp.take_along_axis(logp, idx[..., None], axis=-1)[..., 0]
+    n_bins = logits.shape[-1]
+    hit = bin_index(e, n_bins)[..., None] == jnp.arange(n_bins)  # (..., act_dim, M) one-hot of e's bin
+    # A masked sum, not take_along_axis: its gradient is dense and fuses with the softmax's, no scatter kernel.
+    return jnp.sum(jnp.where(hit, jax.nn.log_softmax(logits, axis=-1), 0.0), axis=-1)
 
 
 def log_prob(logits: jax.Array, e: jax.Array) -> jax.Array:

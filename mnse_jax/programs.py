@@ -60,6 +60,9 @@ def _init_runs(trainer: Trainer) -> Any:
     return lambda keys: jax.vmap(init_with_coef)(keys, per_run)
 
 
+_NAMES = ("init", "prefill", "chunk", "evaluate")
+
+
 def compile_trainer(trainer: Trainer) -> Compiled:
     return Compiled(
         init=jax.jit(_init_runs(trainer)),
@@ -87,16 +90,28 @@ def compile_ahead(fns: Compiled, keys: jax.Array, *, threads: int = 4, skip: Col
 
     Programs named in `skip` (a resumed run never calls `init` or `prefill`) are lowered, for the avals of the
     next, but not compiled: they stay the jitted functions of `fns`.
+
+    `evaluate`, the program that takes longest to compile, is lowered second (on init's output avals, which every
+    later state shares), so its compile overlaps the lowering of `prefill` and `chunk` instead of following it; it
+    is lowered again in the unexpected case that the chunk's output avals differ.
     """
     with ThreadPoolExecutor(max_workers=threads) as pool:
-        programs, arg = {}, keys
-        for name in ("init", "prefill", "chunk", "evaluate"):
+        programs: dict[str, Any] = {}
+
+        def submit(name: str, arg: Any) -> Any:
+            """Lower `name` for `arg`, queue its compile unless skipped; the committed avals of its state output."""
             jitted = getattr(fns, name)
             lowered = jitted.lower(arg)
             programs[name] = jitted if name in skip else pool.submit(lowered.compile)
-            out = lowered.out_info[0] if name == "chunk" else lowered.out_info  # chunk: (state, metrics)
-            arg = committed_spec(out)
-        return Compiled(**{name: p if name in skip else p.result() for name, p in programs.items()})
+            return committed_spec(lowered.out_info[0] if name == "chunk" else lowered.out_info)  # chunk: (state, m)
+
+        state = submit("init", keys)
+        submit("evaluate", state)
+        chunk_out = submit("chunk", submit("prefill", state))
+        same = jax.tree.structure(chunk_out) == jax.tree.structure(state)
+        if not same or jax.tree.leaves(chunk_out) != jax.tree.leaves(state):
+            submit("evaluate", chunk_out)
+        return Compiled(**{name: programs[name] if name in skip else programs[name].result() for name in _NAMES})
 
 
 def parallel_compile_on(config: TrainConfig) -> bool:

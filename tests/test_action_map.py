@@ -168,3 +168,20 @@ def test_bad_input_raises() -> None:
         am.inverse(jnp.zeros((N,)), jnp.zeros((4, ACT_DIM)))
     with pytest.raises(ValueError, match="n_bins"):
         am.init_theta(ACT_DIM, 0)
+
+
+def test_segment_lookups_equal_indexing_and_their_gradients_have_no_scatter() -> None:
+    """The masked-sum lookup equals table[d, idx]; the theta gradients lower without a scatter (attempt 10)."""
+    theta = _theta(4)
+    idx = jax.random.randint(jax.random.PRNGKey(0), (64, ACT_DIM), 0, N)
+    table = am.log_slopes(theta)
+    np.testing.assert_array_equal(am._gather(table, idx), np.asarray(table)[np.arange(ACT_DIM), np.asarray(idx)])
+    e = jnp.full((256, ACT_DIM), 0.99)  # every row in the last segment: a scatter-add's worst case on a GPU
+    a = am.forward(theta, e)
+    for fn in (
+        lambda th: jnp.sum(am.log_det_jacobian(th, e)),
+        lambda th: jnp.sum(am.inverse(th, a)),
+        lambda th: jnp.sum(am.forward(th, e)),
+    ):
+        hlo = jax.jit(jax.grad(fn)).lower(theta).as_text()
+        assert "scatter" not in hlo and "gather" not in hlo

@@ -146,3 +146,14 @@ def test_mle_recovers_known_conditional() -> None:
     assert float(losses[0]) > float(true_nll) + 0.5
     assert 0.0 <= float(fit_nll - true_nll) < 0.03, (float(fit_nll), float(true_nll))
     assert float(jnp.mean(tv)) < 0.06, float(jnp.mean(tv))
+
+
+def test_log_prob_per_dim_equals_indexing_and_its_gradient_has_no_scatter():
+    logits = jax.random.normal(jax.random.PRNGKey(0), (32, 3, 20))
+    e = jax.random.uniform(jax.random.PRNGKey(1), (32, 3), minval=-1.0, maxval=1.0)
+    idx = np.asarray(inv.bin_index(e, 20))
+    logp = np.asarray(jax.nn.log_softmax(logits, axis=-1))
+    expected = np.take_along_axis(logp, idx[..., None], axis=-1)[..., 0]
+    np.testing.assert_array_equal(inv.log_prob_per_dim(logits, e), expected)
+    hlo = jax.jit(jax.grad(lambda x: jnp.sum(inv.log_prob(x, e)))).lower(logits).as_text()
+    assert "scatter" not in hlo

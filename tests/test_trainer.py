@@ -146,3 +146,41 @@ def test_compiled_chunk_writes_the_buffer_in_place():
     # Only (wrapped) scatters write buffer-sized values; a roll, concatenate or copy-based insert would show up.
     assert producers <= {"scatter", "fusion", "get-tuple-element", "parameter", "tuple", "bitcast"}, producers
     assert "input_output_alias" in hlo
+
+
+def test_evaluation_on_the_training_env_equals_a_separate_eval_env():
+    """By default evaluation steps the auto-resetting training env (one trace of its step): masked after `done`,
+    with the entropy on the true next obs, it gives what a separate env without auto-reset gives (onestep resets
+    deterministically, like the MJX envs, and terminates every step: the masking is exercised)."""
+    from mnse_jax.envs import make as make_env
+
+    config = tiny(env="onestep", learning_starts=8 * 4, episode_length=10, eval_episodes=4, nse_samples=32)
+    shared = make_trainer(config)
+    assert shared.eval_env is shared.env
+    separate = make_trainer(config, eval_env=make_env("onestep", auto_reset=False, episode_length=10))
+    state = jax.jit(shared.prefill)(jax.jit(shared.init)(jax.random.PRNGKey(0)))
+    state, _ = jax.jit(shared.train_chunk)(state)
+    got, want = jax.jit(shared.evaluate)(state), jax.jit(separate.evaluate)(state)
+    assert got.keys() == want.keys()
+    for k in got:
+        np.testing.assert_allclose(got[k], want[k], rtol=1e-6, err_msg=k)
+    assert float(got["eval/episode_length"]) == 1.0  # onestep: every episode ends after its first step
+
+
+def test_mnse_update_lowers_without_gather_or_scatter():
+    """The action map and the inverse-dynamics likelihood use masked sums: no scatter-add in the gradient."""
+    from mnse_jax.agents import make_agent
+    from mnse_jax.types import Transition
+
+    agent, b = make_agent(tiny(algo="mnse"), 4, 2), 16
+    batch = Transition(
+        obs=jnp.zeros((b, 4)),
+        action=jnp.zeros((b, 2)),
+        reward=jnp.zeros(b),
+        discount=jnp.ones(b),
+        next_obs=jnp.zeros((b, 4)),
+        extras={"e": jnp.zeros((b, 2))},
+    )
+    state = agent.init(jax.random.PRNGKey(0))
+    hlo = jax.jit(agent.update).lower(state, batch, jax.random.PRNGKey(1)).as_text()
+    assert "scatter" not in hlo and "gather" not in hlo
