@@ -642,8 +642,8 @@ def compile_case(a: argparse.Namespace, algo: str) -> dict[str, Any]:
     # (one total, no per-program split); otherwise each is lowered and compiled just before its first call.
     rec["parallel_compile"] = parallel_compile_on(config)
     if rec["parallel_compile"]:
-        t = time.perf_counter()
-        fns = compile_ahead(fns, keys)
+        t, rec["compile_timeline_s"] = time.perf_counter(), {}
+        fns = compile_ahead(fns, keys, timings=rec["compile_timeline_s"])
         compile_s["all four, concurrently"] = time.perf_counter() - t
 
     def stage(name: str, program: Any, arg: Any) -> Any:

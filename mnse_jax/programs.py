@@ -7,6 +7,7 @@ loop (`mnse_jax.run`) and the benchmark both build their programs here.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Collection
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -78,7 +79,14 @@ def committed_spec(tree: Any) -> Any:
     return jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype, sharding=device), tree)
 
 
-def compile_ahead(fns: Compiled, keys: jax.Array, *, threads: int = 4, skip: Collection[str] = ()) -> Compiled:
+def compile_ahead(
+    fns: Compiled,
+    keys: jax.Array,
+    *,
+    threads: int = 4,
+    skip: Collection[str] = (),
+    timings: dict[str, dict[str, float]] | None = None,
+) -> Compiled:
     """The four executables, each XLA-compiled in a thread pool as soon as this thread has lowered it.
 
     Tracing and lowering hold the GIL, XLA compilation releases it, so the compiles overlap each other and the
@@ -94,15 +102,28 @@ def compile_ahead(fns: Compiled, keys: jax.Array, *, threads: int = 4, skip: Col
     `evaluate`, the program that takes longest to compile, is lowered second (on init's output avals, which every
     later state shares), so its compile overlaps the lowering of `prefill` and `chunk` instead of following it; it
     is lowered again in the unexpected case that the chunk's output avals differ.
+
+    `timings`, if given, receives per program the seconds since the call when its lowering started and ended and
+    when its compile ended (`lower_start`, `lower_end`, `compiled`), to show the critical path.
     """
+    start = time.perf_counter()
+    clock = lambda: time.perf_counter() - start
     with ThreadPoolExecutor(max_workers=threads) as pool:
         programs: dict[str, Any] = {}
 
+        def compile_timed(name: str, lowered: Any) -> Any:
+            compiled = lowered.compile()
+            if timings is not None:
+                timings[name]["compiled"] = clock()
+            return compiled
+
         def submit(name: str, arg: Any) -> Any:
             """Lower `name` for `arg`, queue its compile unless skipped; the committed avals of its state output."""
-            jitted = getattr(fns, name)
+            jitted, lower_start = getattr(fns, name), clock()
             lowered = jitted.lower(arg)
-            programs[name] = jitted if name in skip else pool.submit(lowered.compile)
+            if timings is not None:
+                timings[name] = {"lower_start": lower_start, "lower_end": clock()}
+            programs[name] = jitted if name in skip else pool.submit(compile_timed, name, lowered)
             return committed_spec(lowered.out_info[0] if name == "chunk" else lowered.out_info)  # chunk: (state, m)
 
         state = submit("init", keys)
