@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import textwrap
+from pathlib import Path
 from typing import Any
 
 from omegaconf import OmegaConf
@@ -16,6 +17,7 @@ from omegaconf.errors import OmegaConfBaseException
 from mnse_jax.config import PRESETS, ConfigError, TrainConfig
 
 FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
+CONFIG_FILE = "config.yaml"  # a run directory's saved configuration (written by `mnse_jax.run`)
 # What `run` takes on resume: keys that do not change what the run computes.
 RESUMABLE = frozenset({"resume", "total_steps", "progress", "compile_cache", "parallel_compile"})
 
@@ -69,19 +71,26 @@ def _split(arg: str) -> tuple[str, str]:
 def parse_args(argv: list[str]) -> TrainConfig:
     """Build a validated `TrainConfig` from `key=value` strings."""
     pairs = [_split(a) for a in argv]
-    if any(k == "resume" for k, _ in pairs):
+    resume = next((v for k, v in reversed(pairs) if k == "resume"), None)
+    cfg = OmegaConf.structured(TrainConfig)
+    OmegaConf.set_readonly(cfg, False)
+    if resume is not None:
         extra = [f"{k}={v}" for k, v in pairs if k not in RESUMABLE]
         if extra:
             raise ConfigError(
                 f"resume continues the saved configuration; {' '.join(extra)} cannot change it "
                 f"(allowed with resume: {', '.join(sorted(RESUMABLE))})"
             )
-    preset = next((v for k, v in reversed(pairs) if k == "preset"), FIELDS["preset"].default)
-    if preset not in PRESETS:
-        raise ConfigError(f"preset={preset!r} is not allowed; allowed: {', '.join(PRESETS)}")
-    cfg = OmegaConf.structured(TrainConfig)
-    OmegaConf.set_readonly(cfg, False)
-    cfg = OmegaConf.merge(cfg, {**PRESETS[preset], "preset": preset})
+        # The saved configuration, with the resumable keys given: `resume=DIR` alone finishes the saved run.
+        saved = Path(resume) / CONFIG_FILE
+        if not saved.is_file():
+            raise ConfigError(f"resume={resume!r} has no {CONFIG_FILE}; allowed: a run directory")
+        cfg = OmegaConf.merge(cfg, OmegaConf.load(saved))
+    else:
+        preset = next((v for k, v in reversed(pairs) if k == "preset"), FIELDS["preset"].default)
+        if preset not in PRESETS:
+            raise ConfigError(f"preset={preset!r} is not allowed; allowed: {', '.join(PRESETS)}")
+        cfg = OmegaConf.merge(cfg, {**PRESETS[preset], "preset": preset})
     for key, value in pairs:
         try:
             cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist([f"{key}={value}"]))

@@ -19,13 +19,13 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from mnse_jax.checkpoint import Checkpointer
+from mnse_jax.cli import CONFIG_FILE
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.interrupt import GracefulInterrupt
 from mnse_jax.metrics import MetricsWriter, drop_records_after, read_metrics
 from mnse_jax.programs import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
 from mnse_jax.trainer import Trainer, TrainState, make_trainer
 
-CONFIG_FILE = "config.yaml"
 METRICS_FILE = "metrics.jsonl"
 CURVE_FILE = "learning_curve.png"
 

@@ -198,3 +198,17 @@ def test_metrics_lines_are_json(tmp_path):
 def test_cli_rejects_a_run_that_would_never_train(tmp_path):
     proc = cli("preset=paper", "total_steps=50000", cwd=tmp_path)  # the paper preset starts learning at 1e5
     assert proc.returncode == 2 and "learning_starts=100000 leaves no training" in proc.stderr
+
+
+def test_cli_resume_starts_from_the_saved_configuration(tmp_path):
+    """`resume=DIR` alone finishes the saved run; a resumable key given with it is checked against the saved
+    values (a short smoke run extended to 1600 steps is valid, though the default learning_starts is 10000)."""
+    from mnse_jax.cli import parse_args
+    from mnse_jax.run import save_config
+
+    saved = tiny(total_steps=800)
+    save_config(saved, tmp_path / "config.yaml")
+    same = parse_args([f"resume={tmp_path}"])
+    assert same.replace(resume=None) == saved
+    longer = parse_args([f"resume={tmp_path}", "total_steps=1600", "progress=false"])
+    assert (longer.total_steps, longer.learning_starts, longer.hidden) == (1600, saved.learning_starts, saved.hidden)
