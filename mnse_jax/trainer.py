@@ -72,13 +72,8 @@ def _mean_over_finished(total: jax.Array, count: jax.Array) -> jax.Array:
     return jnp.where(count > 0, total / jnp.maximum(count, 1), jnp.nan)
 
 
-def make_envs(
-    config: TrainConfig, *, env: Env | None = None, eval_env: Env | None = None, share: bool = False
-) -> tuple[Env, Env]:
-    """The auto-resetting training env and the evaluation env (no auto-reset) of `config`, unless given.
-
-    With `share` and no `eval_env`, evaluation uses the training env itself (see `make_trainer`).
-    """
+def make_envs(config: TrainConfig, *, env: Env | None = None, eval_env: Env | None = None) -> tuple[Env, Env]:
+    """The auto-resetting training env and the evaluation env (no auto-reset) of `config`, unless given."""
     env_kwargs: dict[str, Any] = dict(
         actuator=config.actuator,
         eap=config.eap,
@@ -88,8 +83,7 @@ def make_envs(
         ls_iterations=config.ls_iterations,
     )
     env = env or make_env(config.env, **env_kwargs)
-    if eval_env is None:
-        eval_env = env if share else make_env(config.env, auto_reset=False, **env_kwargs)
+    eval_env = eval_env or make_env(config.env, auto_reset=False, **env_kwargs)
     return env, eval_env
 
 
@@ -98,19 +92,17 @@ def make_evaluate(
     eval_env: Env,
     agent: Agent,
     norm: Callable[[normalization.RunningStats, jax.Array], jax.Array],
-    env_fns: tuple[Callable[..., State], Callable[..., State]] | None = None,
 ) -> Callable[[Any], Metrics]:
     """`evaluate(state)`: deterministic returns and the next-state entropy, for any algorithm's train state.
 
     `state` needs `agent`, `obs_stats`, `eval_key` and `env_steps`; `norm(stats, raw obs)` is what the policy sees.
-    `eval_env` may auto-reset: an episode's steps after its first `done` are masked out, and the next-state entropy
-    reads the true next observation (`info["final_obs"]`). `env_fns` = (reset, step) of `eval_env`, already jitted
-    (the trainer passes its own when evaluating on the training env, so the MJX code is traced once per run).
+    `eval_env` may also be an auto-resetting env: an episode's steps after its first `done` are masked out, and the
+    next-state entropy reads the true next observation (`info["final_obs"]`).
     """
 
     # Jitted once, so every call site below reuses one Python trace of the MJX code per state shape (vmap batches
     # the traced program); XLA still compiles each call site.
-    eval_reset, eval_step = env_fns or (jax.jit(eval_env.reset), jax.jit(eval_env.step))
+    eval_reset, eval_step = jax.jit(eval_env.reset), jax.jit(eval_env.step)
 
     def next_state_entropy(state: Any, starts: State, sample_key: jax.Array) -> jax.Array:
         """kNN estimate of H(S_t+1 | S_t = s, pi) (Definition 4.1), averaged over the fixed start states s."""
@@ -224,14 +216,11 @@ def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env |
         from mnse_jax.ppo import make_ppo_trainer
 
         return make_ppo_trainer(config, env=env, eval_env=eval_env)
-    # Unless an eval_env is given, evaluation runs on the training env: its MJX step and reset are then traced once
-    # for all four programs (init, prefill, chunk, evaluate), and no second env is built.
-    env, eval_env = make_envs(config, env=env, eval_env=eval_env, share=True)
+    env, eval_env = make_envs(config, env=env, eval_env=eval_env)
     obs_size, act_size = spec(env)
     agent = make_agent(config, obs_size, act_size)
     n_envs = config.num_envs
-    env_fns = jax.jit(env.reset), jax.jit(env.step)
-    reset_fn, step_fn = jax.vmap(env_fns[0]), jax.vmap(env_fns[1])
+    reset_fn, step_fn = jax.vmap(jax.jit(env.reset)), jax.vmap(jax.jit(env.step))  # one trace: prefill, chunk
     actuator = DEFAULT_ACTUATOR[config.env] if config.actuator == "default" else config.actuator
 
     norm = observation_norm(config)
@@ -320,7 +309,7 @@ def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env |
         state, metrics = jax.lax.scan(body, state, None, length=config.steps_per_chunk)
         return state, summarize_chunk(state, metrics)
 
-    evaluate = make_evaluate(config, eval_env, agent, norm, env_fns if eval_env is env else None)
+    evaluate = make_evaluate(config, eval_env, agent, norm)
 
     def train(key: jax.Array) -> tuple[TrainState, Metrics]:
         return scan_chunks(prefill(init(key)), train_chunk, evaluate, config.num_chunks)

@@ -148,19 +148,17 @@ def test_compiled_chunk_writes_the_buffer_in_place():
     assert "input_output_alias" in hlo
 
 
-def test_evaluation_on_the_training_env_equals_a_separate_eval_env():
-    """By default evaluation steps the auto-resetting training env (one trace of its step): masked after `done`,
-    with the entropy on the true next obs, it gives what a separate env without auto-reset gives (onestep resets
-    deterministically, like the MJX envs, and terminates every step: the masking is exercised)."""
-    from mnse_jax.envs import make as make_env
-
+def test_evaluation_on_an_auto_resetting_env_equals_the_default_eval_env():
+    """`evaluate` masks an episode after its first `done` and takes the entropy on the true next obs, so an
+    auto-resetting eval env (here the training env) gives what the default one without auto-reset gives (onestep
+    resets deterministically, like the MJX envs, and terminates every step: the masking is exercised)."""
     config = tiny(env="onestep", learning_starts=8 * 4, episode_length=10, eval_episodes=4, nse_samples=32)
-    shared = make_trainer(config)
-    assert shared.eval_env is shared.env
-    separate = make_trainer(config, eval_env=make_env("onestep", auto_reset=False, episode_length=10))
-    state = jax.jit(shared.prefill)(jax.jit(shared.init)(jax.random.PRNGKey(0)))
-    state, _ = jax.jit(shared.train_chunk)(state)
-    got, want = jax.jit(shared.evaluate)(state), jax.jit(separate.evaluate)(state)
+    default = make_trainer(config)
+    assert default.eval_env is not default.env
+    shared = make_trainer(config, env=default.env, eval_env=default.env)
+    state = jax.jit(default.prefill)(jax.jit(default.init)(jax.random.PRNGKey(0)))
+    state, _ = jax.jit(default.train_chunk)(state)
+    got, want = jax.jit(shared.evaluate)(state), jax.jit(default.evaluate)(state)
     assert got.keys() == want.keys()
     for k in got:
         np.testing.assert_allclose(got[k], want[k], rtol=1e-6, err_msg=k)
