@@ -160,8 +160,7 @@ def test_minred_critic_target_has_no_entropy_term(jit):
     plain = make_sac_losses(policy_apply, q_apply, soft_target=False, **kw)
     soft = make_sac_losses(policy_apply, q_apply, **kw)
     critic = maybe_jit(lambda *args: plain.critic(*args, lambda e: e), jit)
-    next_dist = policy_apply(policy, batch.next_obs)
-    loss, aux = critic(q, next_dist, target_q, alpha, batch, key)
+    loss, aux = critic(q, policy, target_q, alpha, batch, key)
     loc, std = (np.asarray(x, np.float64) for x in policy_apply(policy, batch.next_obs))
     u = loc + std * np.asarray(jax.random.normal(key, loc.shape))
     s_next = np.asarray(batch.next_obs).sum(-1)
@@ -172,7 +171,7 @@ def test_minred_critic_target_has_no_entropy_term(jit):
     assert float(loss) == pytest.approx(0.5 * sum(np.mean((qi - y) ** 2) for qi in q_now), rel=1e-5)
     assert float(aux["target_mean"]) == pytest.approx(y.mean(), rel=1e-5)
     logp = stats.norm.logpdf(u, loc, std).sum(-1) - np.log(1 - np.tanh(u) ** 2).sum(-1)
-    _, soft_aux = soft.critic(q, next_dist, target_q, alpha, batch, key, lambda e: e)
+    _, soft_aux = soft.critic(q, policy, target_q, alpha, batch, key, lambda e: e)
     gap = float(aux["target_mean"] - soft_aux["target_mean"])
     assert gap == pytest.approx(np.mean(gamma * np.asarray(batch.discount) * alpha * logp), rel=1e-4)
 

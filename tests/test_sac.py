@@ -77,8 +77,7 @@ def test_tanh_gaussian_density_integrates_to_one_and_matches_change_of_variables
 def test_critic_loss_matches_hand_computation(setup, jit):
     policy, q, q_target, batch, losses = setup
     key, alpha = jax.random.PRNGKey(3), 0.2
-    next_dist = policy_apply(policy, batch.next_obs)
-    loss, aux = maybe_jit(losses.critic, jit)(q, next_dist, q_target, alpha, batch, key, action_fn=lambda e: e)
+    loss, aux = maybe_jit(losses.critic, jit)(q, policy, q_target, alpha, batch, key, action_fn=lambda e: e)
     # Hand computation with numpy, same noise draw.
     loc, scale = (np.asarray(x) for x in policy_apply(policy, batch.next_obs))
     u = loc + scale * np.asarray(jax.random.normal(key, loc.shape))
@@ -100,9 +99,8 @@ def test_critic_target_terminal_vs_truncated(setup):
     terminal = batch.replace(discount=jnp.zeros(4))
     truncated = batch.replace(discount=jnp.ones(4))
     zero_q = {"c": jnp.zeros(2), "d": jnp.zeros(2)}
-    next_dist = policy_apply(policy, batch.next_obs)
-    _, aux_term = losses.critic(zero_q, next_dist, q_target, 0.2, terminal, key, lambda e: e)
-    _, aux_trunc = losses.critic(zero_q, next_dist, q_target, 0.2, truncated, key, lambda e: e)
+    _, aux_term = losses.critic(zero_q, policy, q_target, 0.2, terminal, key, lambda e: e)
+    _, aux_trunc = losses.critic(zero_q, policy, q_target, 0.2, truncated, key, lambda e: e)
     assert float(aux_term["target_mean"]) == pytest.approx(SCALE * float(jnp.mean(batch.reward)), rel=1e-6)
     assert abs(float(aux_trunc["target_mean"]) - float(aux_term["target_mean"])) > 1e-3
 
@@ -111,8 +109,7 @@ def test_critic_target_terminal_vs_truncated(setup):
 def test_actor_loss_matches_hand_computation(setup, jit):
     policy, q, _, batch, losses = setup
     key, alpha = jax.random.PRNGKey(5), 0.3
-    dist = policy_apply(policy, batch.obs)
-    loss, aux = maybe_jit(losses.actor, jit)(dist, q, alpha, batch.obs, key, action_fn=lambda e: 0.5 * e)
+    loss, aux = maybe_jit(losses.actor, jit)(policy, q, alpha, batch.obs, key, action_fn=lambda e: 0.5 * e)
     loc, scale = (np.asarray(x) for x in policy_apply(policy, batch.obs))
     u = loc + scale * np.asarray(jax.random.normal(key, loc.shape))
     logp = tanh_gauss_logp_np(loc, scale, u)
@@ -141,30 +138,3 @@ def test_twin_q_are_independent_networks():
     assert not np.allclose(out[0], out[1])
     kernel = jax.tree.leaves(params)[0]
     assert kernel.shape[0] == 2  # stacked critic parameters: one batched kernel per layer
-
-
-@pytest.mark.parametrize("jit", [False, True])
-def test_shared_forward_pullback_equals_the_gradient_through_a_separate_forward(setup, jit):
-    """One policy forward on (s', s): the first output is held fixed, and the pullback of the actor loss's gradient
-    w.r.t. the second output is the gradient w.r.t. the parameters of the loss through its own forward."""
-    from mnse_jax.update import shared_forward
-
-    policy, q, _, batch, losses = setup
-    key, alpha, fn = jax.random.PRNGKey(5), 0.3, lambda e: 0.5 * e
-
-    def via_shared(p):
-        next_dist, dist, pullback = shared_forward(policy_apply, p, batch.next_obs, batch.obs)
-        (loss, _), g = jax.value_and_grad(losses.actor, has_aux=True)(dist, q, alpha, batch.obs, key, fn)
-        return next_dist, loss, pullback(g)
-
-    next_dist, loss, grads = (jax.jit(via_shared) if jit else via_shared)(policy)
-    direct = lambda p: losses.actor(policy_apply(p, batch.obs), q, alpha, batch.obs, key, fn)[0]
-    want_loss, want = jax.value_and_grad(direct)(policy)
-    assert float(loss) == pytest.approx(float(want_loss), rel=1e-6)
-    for k in policy:
-        np.testing.assert_allclose(grads[k], want[k], rtol=1e-5, atol=1e-7)
-    for got, ref in zip(next_dist, policy_apply(policy, batch.next_obs), strict=True):
-        np.testing.assert_allclose(got, ref, rtol=1e-6)
-    # The first output carries no gradient back to the parameters.
-    first = jax.grad(lambda p: jnp.sum(shared_forward(policy_apply, p, batch.next_obs, batch.obs)[0][0]))(policy)
-    assert all(float(jnp.max(jnp.abs(g))) == 0.0 for g in jax.tree.leaves(first))

@@ -18,7 +18,7 @@ from mnse_jax.config import TrainConfig
 from mnse_jax.losses.sac import ActionFn, make_sac_losses
 from mnse_jax.networks import GaussianPolicy, TwinQ, init_actor_critic, mode, sample_and_log_prob
 from mnse_jax.types import Agent, Metrics, PyTree, Transition
-from mnse_jax.update import apply_gradient, gradient_update, polyak, shared_forward
+from mnse_jax.update import gradient_update, polyak
 
 
 @struct.dataclass
@@ -67,7 +67,7 @@ def make_sac_parts(config: TrainConfig, obs_size: int, act_size: int, *, soft_ta
         soft_target=soft_target,
     )
     critic_step = gradient_update(losses.critic, q_tx)
-    actor_grad = jax.value_and_grad(losses.actor, has_aux=True)  # w.r.t. the policy's output; pulled back below
+    actor_step = gradient_update(losses.actor, policy_tx)
     alpha_step = gradient_update(losses.alpha, alpha_tx)
 
     def init(key: jax.Array) -> SACState:
@@ -86,18 +86,15 @@ def make_sac_parts(config: TrainConfig, obs_size: int, act_size: int, *, soft_ta
     def update(
         state: SACState, batch: Transition, key: jax.Array, action_fn: ActionFn = identity
     ) -> tuple[SACState, Metrics]:
-        """Critic, then actor (against the new critic), then temperature, then the Polyak target.
-
-        The critic target and the actor read the same policy parameters, so the policy runs once, on (s', s).
-        """
+        """Critic, then actor (against the new critic), then temperature, then the Polyak target."""
         critic_key, actor_key = jax.random.split(key)
         alpha = jnp.exp(state.log_alpha)
-        next_dist, dist, pullback = shared_forward(policy_net.apply, state.policy, batch.next_obs, batch.obs)
         q, q_opt, critic_loss, critic_aux = critic_step(
-            state.q, state.q_opt, next_dist, state.target_q, alpha, batch, critic_key, action_fn
+            state.q, state.q_opt, state.policy, state.target_q, alpha, batch, critic_key, action_fn
         )
-        (actor_loss, actor_aux), dist_grad = actor_grad(dist, q, alpha, batch.obs, actor_key, action_fn)
-        policy, policy_opt = apply_gradient(policy_tx, state.policy, state.policy_opt, pullback(dist_grad))
+        policy, policy_opt, actor_loss, actor_aux = actor_step(
+            state.policy, state.policy_opt, q, alpha, batch.obs, actor_key, action_fn
+        )
         log_prob = actor_aux["log_prob"]
         log_alpha, alpha_opt, alpha_loss, _ = alpha_step(state.log_alpha, state.alpha_opt, log_prob)
         new_state = SACState(

@@ -35,27 +35,23 @@ def make_sac_losses(
     target_entropy: float,
     soft_target: bool = True,
 ) -> SACLosses:
-    """Critic, actor and temperature losses; each is `loss(trained, ...) -> (loss, aux)`, where the actor's trained
-    argument is the policy's output at the batch's observations (its gradient is pulled back by the caller).
+    """Critic, actor and temperature losses; each is `loss(params_being_trained, ...) -> (loss, aux)`.
 
     With `soft_target=False` the critic target is r + gamma d min Q'(s', a'), without -alpha log pi(a'|s').
     """
 
     def critic_loss(
         q_params: PyTree,
-        next_dist: tuple[jax.Array, jax.Array],
+        policy_params: PyTree,
         target_q_params: PyTree,
         alpha: jax.Array,
         batch: Transition,
         key: jax.Array,
         action_fn: ActionFn,
     ) -> tuple[jax.Array, Metrics]:
-        """Twin-critic soft Bellman error, 0.5 * sum_critics mean_batch (Q - y)^2.
-
-        `next_dist` = (loc, scale), each (B, A): the policy's output at `batch.next_obs`, held fixed.
-        """
+        """Twin-critic soft Bellman error, 0.5 * sum_critics mean_batch (Q - y)^2."""
         q = q_apply(q_params, batch.obs, batch.action)  # (2, B)
-        loc, scale = next_dist
+        loc, scale = policy_apply(policy_params, batch.next_obs)
         e_next, log_prob_next = sample_and_log_prob(loc, scale, key)  # (B, A), (B,)
         q_next = jnp.min(q_apply(target_q_params, batch.next_obs, action_fn(e_next)), axis=0)  # (B,)
         soft_value = q_next - alpha * log_prob_next if soft_target else q_next
@@ -64,19 +60,15 @@ def make_sac_losses(
         return loss, {"q_mean": jnp.mean(q), "target_mean": jnp.mean(target)}
 
     def actor_loss(
-        dist: tuple[jax.Array, jax.Array],
+        policy_params: PyTree,
         q_params: PyTree,
         alpha: jax.Array,
         obs: jax.Array,
         key: jax.Array,
         action_fn: ActionFn,
     ) -> tuple[jax.Array, Metrics]:
-        """E[alpha log pi(e|s) - min_i Q_i(s, action_fn(e))], e reparameterized.
-
-        A function of the policy's output `dist` = (loc, scale) at `obs`, so one forward of the policy serves this
-        loss and the critic target (`update.shared_forward` pulls the gradient back to the parameters).
-        """
-        loc, scale = dist
+        """E[alpha log pi(e|s) - min_i Q_i(s, action_fn(e))], e reparameterized."""
+        loc, scale = policy_apply(policy_params, obs)
         e, log_prob = sample_and_log_prob(loc, scale, key)
         q = jnp.min(q_apply(q_params, obs, action_fn(e)), axis=0)  # (B,)
         loss = jnp.mean(alpha * log_prob - q)
