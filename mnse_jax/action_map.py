@@ -57,7 +57,7 @@ def _gather(table: jax.Array, idx: jax.Array) -> jax.Array:
     Written as a masked sum over K, not an indexed gather, for its gradient w.r.t. `table`: a gather's is a
     scatter-add of every batch row into act_dim * K cells, whose atomic adds serialize on a GPU when many rows
     fall in the same segment (saturated actions do: 72-79 us per MNSE update on an H100, a quarter of the update;
-    docs/performance.md, attempt 10) and sum in no fixed order. The masked sum's gradient is a dense reduction.
+    docs/performance.md, attempt 11) and sum in no fixed order. The masked sum's gradient is a dense reduction.
     The value is exact: one selected entry plus zeros.
     """
     hit = idx[..., None] == jnp.arange(table.shape[-1])  # (..., act_dim, K)

@@ -171,7 +171,7 @@ def test_bad_input_raises() -> None:
 
 
 def test_segment_lookups_equal_indexing_and_their_gradients_have_no_scatter() -> None:
-    """The masked-sum lookup equals table[d, idx]; the theta gradients lower without a scatter (attempt 10)."""
+    """The masked-sum lookup equals table[d, idx]; the theta gradients lower without a scatter (attempt 11)."""
     theta = _theta(4)
     idx = jax.random.randint(jax.random.PRNGKey(0), (64, ACT_DIM), 0, N)
     table = am.log_slopes(theta)
