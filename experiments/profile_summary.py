@@ -23,21 +23,17 @@ def _lines(path: str) -> dict[str, list[tuple[str, float]]]:
     from jax.profiler import ProfileData
 
     data = ProfileData.from_file(path)
-    device = {
-        f"{plane.name} / {line.name}": [(e.name, float(e.duration_ns)) for e in line.events]
-        for plane in data.planes
-        if plane.name.startswith("/device:")
-        for line in plane.lines
-    }
-    if device:
-        return device
-    return {
-        f"{plane.name} / {line.name}": [(e.name, float(e.duration_ns)) for e in line.events]
-        for plane in data.planes
-        if plane.name.startswith("/host:")
-        for line in plane.lines
-        if "XLA" in line.name or "xla" in line.name
-    }
+
+    def lines(plane_prefix: str, line_part: str = "") -> dict[str, list[tuple[str, float]]]:
+        return {
+            f"{plane.name} / {line.name}": [(e.name, float(e.duration_ns)) for e in line.events]
+            for plane in data.planes
+            if plane.name.startswith(plane_prefix)
+            for line in plane.lines
+            if line_part in line.name.lower()
+        }
+
+    return lines("/device:") or lines("/host:", "xla")
 
 
 def summarize_lines(lines: dict[str, list[tuple[str, float]]], units: int, top: int = 25) -> dict[str, Any]:

@@ -11,7 +11,7 @@ import textwrap
 from pathlib import Path
 from typing import Any
 
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from mnse_jax.config import PRESETS, ConfigError, TrainConfig
@@ -68,6 +68,14 @@ def _split(arg: str) -> tuple[str, str]:
     return key, value
 
 
+def saved_config(run_dir: str | Path) -> DictConfig:
+    """A run directory's `config.yaml` over the TrainConfig schema, not yet validated (`OmegaConf.to_object` does)."""
+    path = Path(run_dir) / CONFIG_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"resume={str(run_dir)!r} has no {CONFIG_FILE}; allowed: a run directory")
+    return OmegaConf.merge(OmegaConf.structured(TrainConfig), OmegaConf.load(path))  # type: ignore[return-value]
+
+
 def parse_args(argv: list[str]) -> TrainConfig:
     """Build a validated `TrainConfig` from `key=value` strings."""
     pairs = [_split(a) for a in argv]
@@ -82,10 +90,7 @@ def parse_args(argv: list[str]) -> TrainConfig:
                 f"(allowed with resume: {', '.join(sorted(RESUMABLE))})"
             )
         # The saved configuration, with the resumable keys given: `resume=DIR` alone finishes the saved run.
-        saved = Path(resume) / CONFIG_FILE
-        if not saved.is_file():
-            raise ConfigError(f"resume={resume!r} has no {CONFIG_FILE}; allowed: a run directory")
-        cfg = OmegaConf.merge(cfg, OmegaConf.load(saved))
+        cfg = OmegaConf.merge(cfg, saved_config(resume))
     else:
         preset = next((v for k, v in reversed(pairs) if k == "preset"), FIELDS["preset"].default)
         if preset not in PRESETS:

@@ -19,7 +19,7 @@ import numpy as np
 from omegaconf import OmegaConf
 
 from mnse_jax.checkpoint import Checkpointer
-from mnse_jax.cli import CONFIG_FILE
+from mnse_jax.cli import CONFIG_FILE, saved_config
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.interrupt import GracefulInterrupt
 from mnse_jax.metrics import MetricsWriter, drop_records_after, read_metrics
@@ -48,11 +48,7 @@ def save_config(config: TrainConfig, path: Path) -> None:
 
 
 def load_config(run_dir: Path) -> TrainConfig:
-    path = Path(run_dir) / CONFIG_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"resume={str(run_dir)!r} has no {CONFIG_FILE}; allowed: a run directory")
-    loaded = OmegaConf.merge(OmegaConf.structured(TrainConfig), OmegaConf.load(path))
-    return OmegaConf.to_object(loaded)  # type: ignore[return-value]
+    return OmegaConf.to_object(saved_config(run_dir))  # type: ignore[return-value]
 
 
 def resumed_config(saved: TrainConfig, given: TrainConfig, resume_dir: Path) -> TrainConfig:

@@ -88,10 +88,7 @@ def make_envs(config: TrainConfig, *, env: Env | None = None, eval_env: Env | No
 
 
 def make_evaluate(
-    config: TrainConfig,
-    eval_env: Env,
-    agent: Agent,
-    norm: Callable[[normalization.RunningStats, jax.Array], jax.Array],
+    config: TrainConfig, eval_env: Env, agent: Agent, norm: Callable[[normalization.RunningStats, jax.Array], jax.Array]
 ) -> Callable[[Any], Metrics]:
     """`evaluate(state)`: deterministic returns and the next-state entropy, for any algorithm's train state.
 
