@@ -23,6 +23,7 @@ from mnse_jax.config import TrainConfig
 from mnse_jax.entropy import knn_entropy
 from mnse_jax.envs import DEFAULT_ACTUATOR, redundant_mask, spec
 from mnse_jax.envs import make as make_env
+from mnse_jax.envs import make_pair as make_env_pair
 from mnse_jax.types import Agent, Metrics, PyTree, Transition
 
 
@@ -82,6 +83,8 @@ def make_envs(config: TrainConfig, *, env: Env | None = None, eval_env: Env | No
         solver_iterations=config.solver_iterations,
         ls_iterations=config.ls_iterations,
     )
+    if env is None and eval_env is None:  # one trace of the physics for both (envs.TracedOnce)
+        return make_env_pair(config.env, **env_kwargs)
     env = env or make_env(config.env, **env_kwargs)
     eval_env = eval_env or make_env(config.env, auto_reset=False, **env_kwargs)
     return env, eval_env
@@ -188,19 +191,28 @@ def make_update_agent(
 ) -> Callable[[TrainState, jax.Array], tuple[TrainState, Metrics]]:
     """`update_agent(state, key)`: `updates_per_vector_step` updates on minibatches sampled from the buffer.
 
-    The update half of a training vector step (the benchmark also times it alone, without the physics).
+    The update half of a training vector step (the benchmark also times it alone, without the physics). All the
+    minibatches of the vector step are drawn and normalized at once, before the update loop, as Brax does: the buffer
+    and the normalization statistics do not change during the loop, so the minibatches are distributed as if drawn
+    one per update, and the loop body is the gradient update alone (one gather and normalization per vector step,
+    not per update).
     """
     norm = observation_norm(config)
+    n_updates = config.updates_per_vector_step
 
     def update_agent(state: TrainState, key: jax.Array) -> tuple[TrainState, Metrics]:
-        def one_update(agent_state: PyTree, update_key: jax.Array) -> tuple[PyTree, Metrics]:
-            sample_key, loss_key = jax.random.split(update_key)
-            batch = buffer_lib.sample(state.buffer, sample_key, config.batch_size)
-            batch = batch.replace(obs=norm(state.obs_stats, batch.obs), next_obs=norm(state.obs_stats, batch.next_obs))
-            return agent.update(agent_state, batch, loss_key)
+        sample_key, loss_key = jax.random.split(key)
+        batches = buffer_lib.sample(state.buffer, sample_key, (n_updates, config.batch_size))  # (U, B, ...)
+        batches = batches.replace(
+            obs=norm(state.obs_stats, batches.obs), next_obs=norm(state.obs_stats, batches.next_obs)
+        )
 
-        keys = jax.random.split(key, config.updates_per_vector_step)
-        agent_state, metrics = jax.lax.scan(one_update, state.agent, keys, unroll=config.update_unroll)
+        def one_update(agent_state: PyTree, xs: tuple[Transition, jax.Array]) -> tuple[PyTree, Metrics]:
+            batch, update_key = xs
+            return agent.update(agent_state, batch, update_key)
+
+        xs = (batches, jax.random.split(loss_key, n_updates))
+        agent_state, metrics = jax.lax.scan(one_update, state.agent, xs, unroll=config.update_unroll)
         new_state = state.replace(agent=agent_state, updates=state.updates + config.updates_per_vector_step)
         return new_state, jax.tree.map(jnp.mean, metrics)
 

@@ -19,7 +19,9 @@ from mnse_jax.envs import (
     OneStep,
     PointMass,
     make,
+    make_pair,
     spec,
+    traced,
 )
 from mnse_jax.envs.wrappers import EpisodeWrapper
 
@@ -323,3 +325,49 @@ def test_mjx_hopper_deadzone_rollout() -> None:
     # Uniform u with eap=0.2: each component is dead with probability 0.8.
     assert abs(float(frac.mean()) - 0.8) < 0.05
     assert float(done.sum()) >= 3 * n  # episode_length=100 forces at least 3 ends per env
+
+
+def test_train_and_eval_envs_share_one_trace_of_the_physics(monkeypatch):
+    """make_pair builds both stacks on one TracedOnce: lowering the four programs and `spec` traces the inner
+    env's reset and step once each (before attempt 14: 4 resets and 2 steps), and the programs are unchanged."""
+    from mnse_jax import TrainConfig, make_trainer
+    from mnse_jax.envs import PointMass
+
+    calls = {"reset": 0, "step": 0}
+    reset, step = PointMass.reset, PointMass.step
+
+    def counted_reset(self, rng):
+        calls["reset"] += 1
+        return reset(self, rng)
+
+    def counted_step(self, state, action):
+        calls["step"] += 1
+        return step(self, state, action)
+
+    monkeypatch.setattr(PointMass, "reset", counted_reset)
+    monkeypatch.setattr(PointMass, "step", counted_step)
+    config = TrainConfig.from_preset(
+        "smoke", env="pointmass", num_envs=4, hidden=(16, 16), learning_starts=64, log_every=64, total_steps=128
+    )
+    trainer = make_trainer(config)
+    assert traced(trainer.env) is traced(trainer.eval_env)
+    abstract = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
+    for fn in (trainer.prefill, trainer.train_chunk, trainer.evaluate):
+        jax.jit(fn).lower(abstract)
+    assert calls == {"reset": 1, "step": 1}
+
+
+def test_traced_once_passes_outer_info_through_and_checks_its_base():
+    """The outer wrappers' info keys bypass the shared jit and come back unchanged; a base must be TracedOnce."""
+    env, eval_env = make_pair("pointmass", eap=0.5)
+    state = jax.jit(env.reset)(jax.random.PRNGKey(0))
+    own = set(traced(env)._own_keys(jax.random.PRNGKey(0)))
+    assert {"final_obs", "steps", "redundant_fraction"}.isdisjoint(own)
+    nxt = jax.jit(env.step)(state, jnp.full((env.action_size,), 0.3))
+    assert set(nxt.info) == set(state.info)
+    assert float(nxt.info["steps"]) == 1.0 and float(nxt.info["redundant_fraction"]) > 0.0
+    assert "final_obs" not in eval_env.reset(jax.random.PRNGKey(0)).info
+    with pytest.raises(ValueError, match="base=PointMass is not allowed"):
+        make("pointmass", base=traced(env).env)
+    with pytest.raises(ValueError, match="base env fixes the physics"):
+        make("ant", base=traced(env), solver_iterations=2)

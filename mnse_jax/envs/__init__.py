@@ -18,8 +18,8 @@ from mnse_jax.envs.actuators import (
 )
 from mnse_jax.envs.onestep import OneStep
 from mnse_jax.envs.pointmass import PointMass, PointMassState
-from mnse_jax.envs.registry import DEFAULT_ACTUATOR, ENV_NAMES, make, spec
-from mnse_jax.envs.wrappers import AutoResetWrapper, EpisodeWrapper
+from mnse_jax.envs.registry import DEFAULT_ACTUATOR, ENV_NAMES, make, make_pair, spec, traced
+from mnse_jax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, TracedOnce
 
 __all__ = [
     "ACTUATORS",
@@ -31,10 +31,13 @@ __all__ = [
     "OneStep",
     "PointMass",
     "PointMassState",
+    "TracedOnce",
     "apply_actuator",
     "deadzone",
     "make",
+    "make_pair",
     "redundant_mask",
     "saturation",
     "spec",
+    "traced",
 ]

@@ -16,7 +16,7 @@ from brax.envs.base import Env
 from mnse_jax.envs.actuators import ACTUATORS, ActuatorWrapper, check_eap
 from mnse_jax.envs.onestep import OneStep
 from mnse_jax.envs.pointmass import PointMass
-from mnse_jax.envs.wrappers import AutoResetWrapper, EpisodeWrapper
+from mnse_jax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, TracedOnce
 
 PHYSICS_ENVS: tuple[str, ...] = ("ant", "halfcheetah", "hopper", "walker2d", "humanoid")
 ENV_NAMES: tuple[str, ...] = (*PHYSICS_ENVS, "pointmass", "onestep")
@@ -58,13 +58,17 @@ def make(
     ls_iterations: int | None = None,
     auto_reset: bool = True,
     fresh_reset: bool | None = None,
+    base: Env | None = None,
 ) -> Env:
-    """Return AutoReset(Episode(Actuator(base))) for env ``name`` (no AutoReset if ``auto_reset=False``).
+    """Return AutoReset(Episode(Actuator(TracedOnce(base)))) for env ``name`` (no AutoReset if ``auto_reset=False``).
 
     ``actuator="default"`` takes ``DEFAULT_ACTUATOR[name]``; ``solver_iterations``/``ls_iterations``
     override MJX's ``opt.iterations``/``opt.ls_iterations`` (None keeps brax's per-env setting; physics
     envs only). ``backend`` is ignored by pointmass/onestep. ``fresh_reset`` (None: per-env default)
-    re-samples the initial state on auto-reset instead of replaying the cached first one.
+    re-samples the initial state on auto-reset instead of replaying the cached first one. ``base``: the
+    ``TracedOnce`` layer of another stack (``traced(other)``) to build on, so both share one trace of the physics;
+    it fixes the physics, so ``backend`` and the solver settings must then be left at their defaults
+    (``make_pair`` builds such a pair).
     """
     if not isinstance(name, str) or name not in ENV_NAMES:
         raise ValueError(f"env name={name!r} is not one of {ENV_NAMES}")
@@ -85,6 +89,43 @@ def make(
     if not isinstance(fresh_reset, bool):
         raise ValueError(f"fresh_reset={fresh_reset!r} must be None or a bool")
 
+    if base is None:
+        base = _make_base(name, backend, solver_iterations, ls_iterations)
+    elif not isinstance(base, TracedOnce):
+        raise ValueError(f"base={type(base).__name__} is not allowed; expected a TracedOnce env (traced(other_env))")
+    elif (backend, solver_iterations, ls_iterations) != ("mjx", None, None):
+        raise ValueError(
+            f"backend={backend!r}, solver_iterations={solver_iterations!r}, ls_iterations={ls_iterations!r} with "
+            "base=...: the base env fixes the physics; leave them at their defaults"
+        )
+    env = ActuatorWrapper(base, actuator, float(eap))
+    env = EpisodeWrapper(env, episode_length, action_repeat=1)
+    if auto_reset:
+        env = AutoResetWrapper(env, fresh_reset=fresh_reset)
+    return env
+
+
+def make_pair(name: str, **kwargs: object) -> tuple[Env, Env]:
+    """The auto-resetting training env and the evaluation env (no auto-reset) of ``make(name, **kwargs)``, built on
+    one ``TracedOnce`` physics env so that tracing the MJX reset and step happens once for both."""
+    kwargs = {k: v for k, v in kwargs.items() if k != "auto_reset"}
+    env = make(name, **kwargs)
+    physics = ("backend", "solver_iterations", "ls_iterations")
+    eval_kwargs = {k: v for k, v in kwargs.items() if k not in physics}
+    return env, make(name, auto_reset=False, base=traced(env), **eval_kwargs)
+
+
+def traced(env: Env) -> TracedOnce:
+    """The ``TracedOnce`` layer of a stack that ``make`` built."""
+    while not isinstance(env, TracedOnce):
+        if not hasattr(env, "env"):
+            raise ValueError(f"{type(env).__name__} has no TracedOnce layer; build it with mnse_jax.envs.make")
+        env = env.env
+    return env
+
+
+def _make_base(name: str, backend: str, solver_iterations: int | None, ls_iterations: int | None) -> TracedOnce:
+    """The physics (or toy) env with its solver overrides, wrapped in ``TracedOnce``."""
     if name in PHYSICS_ENVS:
         if backend not in BACKENDS:
             raise ValueError(f"backend={backend!r} is not one of {BACKENDS}")
@@ -103,12 +144,7 @@ def make(
                 f"physics solver; pass None (solver options apply to {PHYSICS_ENVS})"
             )
         env = PointMass() if name == "pointmass" else OneStep()
-
-    env = ActuatorWrapper(env, actuator, float(eap))
-    env = EpisodeWrapper(env, episode_length, action_repeat=1)
-    if auto_reset:
-        env = AutoResetWrapper(env, fresh_reset=fresh_reset)
-    return env
+    return TracedOnce(env)
 
 
 def spec(env: Env) -> tuple[int, int]:

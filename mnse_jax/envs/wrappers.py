@@ -11,6 +11,10 @@ in place (brax's does, which leaks into the input state when run unjitted). With
 done env is reset from a new key instead of the cached first state (brax's choice, which replays the same
 initial state, e.g. the same goal, in every episode of a given env).
 
+``TracedOnce`` calls its inner env through one ``jax.jit`` each for reset and step, on the inner env's own
+``info`` keys only, so every wrapper stack built on one instance (the training env, the evaluation env, ``spec``)
+shares one Python trace of the physics per state shape (vmap batches the traced program).
+
 All wrappers act on one unbatched env; the trainer vmaps reset/step itself.
 """
 
@@ -21,7 +25,7 @@ import jax.numpy as jnp
 from brax.envs.base import Env, State, Wrapper
 from brax.envs.wrappers.training import EpisodeWrapper
 
-__all__ = ["AutoResetWrapper", "EpisodeWrapper"]
+__all__ = ["AutoResetWrapper", "EpisodeWrapper", "TracedOnce"]
 
 
 def _where_done(done: jax.Array, x: jax.Array, y: jax.Array) -> jax.Array:
@@ -81,3 +85,39 @@ class AutoResetWrapper(Wrapper):
         pipeline_state = jax.tree.map(lambda x, y: _where_done(done, x, y), first_pipeline_state, nstate.pipeline_state)
         obs = jax.tree.map(lambda x, y: _where_done(done, x, y), first_obs, nstate.obs)
         return nstate.replace(pipeline_state=pipeline_state, obs=obs, info=info)
+
+
+class TracedOnce(Wrapper):
+    """The inner env's reset and step, each through one ``jax.jit`` shared by every stack built on this instance.
+
+    JAX caches a jitted function's trace per input avals, and vmap batches the cached program, so the training env
+    and the evaluation env built on one ``TracedOnce`` trace the MJX code once for all call sites (prefill, chunk,
+    evaluate, ``spec``) instead of once per stack. The step sees only the info keys the inner env's reset made: the
+    outer wrappers' keys (which differ between stacks and would miss the cache) bypass it and are merged back.
+    XLA still compiles every call site; only tracing is saved.
+    """
+
+    def __init__(self, env: Env) -> None:
+        super().__init__(env)
+        self._reset = jax.jit(env.reset)
+        self._step = jax.jit(env.step)
+        self._info_keys: tuple[str, ...] | None = None
+
+    def _own_keys(self, rng: jax.Array) -> tuple[str, ...]:
+        """The inner env's info keys, from an abstract reset (the same cached trace `reset` uses)."""
+        if self._info_keys is None:
+            self._info_keys = tuple(jax.eval_shape(self._reset, rng).info)
+        return self._info_keys
+
+    def reset(self, rng: jax.Array) -> State:
+        """The inner reset, through the shared jit."""
+        state = self._reset(rng)
+        self._info_keys = tuple(state.info)
+        return state
+
+    def step(self, state: State, action: jax.Array) -> State:
+        """The inner step on the inner env's own info keys; the other keys pass through unchanged."""
+        keys = self._own_keys(jax.random.PRNGKey(0))
+        own = state.replace(info={k: state.info[k] for k in keys})
+        nstate = self._step(own, action)
+        return nstate.replace(info={**state.info, **nstate.info})
