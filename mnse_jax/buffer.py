@@ -103,11 +103,7 @@ def add(buffer: ReplayBuffer, batch: PyTree) -> ReplayBuffer:
     )
 
 
-def sample(buffer: ReplayBuffer, key: jax.Array, batch_size: int | tuple[int, ...]) -> PyTree:
-    """Items drawn uniformly with replacement from the filled part (call only when size > 0).
-
-    `batch_size` is the number of items, or a shape, e.g. (updates, batch): every field then has that leading shape.
-    """
-    shape = (int(batch_size),) if np.ndim(batch_size) == 0 else tuple(int(n) for n in batch_size)
-    idx = jax.random.randint(key, shape, 0, jnp.maximum(buffer.size, 1))
-    return buffer.layout.unpack(buffer.rows[idx])  # one gather of (*shape, width)
+def sample(buffer: ReplayBuffer, key: jax.Array, batch_size: int) -> PyTree:
+    """`batch_size` items drawn uniformly with replacement from the filled part (call only when size > 0)."""
+    idx = jax.random.randint(key, (batch_size,), 0, jnp.maximum(buffer.size, 1))
+    return buffer.layout.unpack(buffer.rows[idx])  # one gather of (batch_size, width)

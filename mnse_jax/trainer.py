@@ -107,15 +107,21 @@ def make_evaluate(
     def next_state_entropy(state: Any, starts: State, sample_key: jax.Array) -> jax.Array:
         """kNN estimate of H(S_t+1 | S_t = s, pi) (Definition 4.1), averaged over the fixed start states s."""
 
-        def one_start(start: State, key: jax.Array) -> jax.Array:
-            tiled = jax.tree.map(lambda x: jnp.broadcast_to(x, (config.nse_samples, *x.shape)), start)
-            action, _ = agent.act(state.agent, norm(state.obs_stats, tiled.obs), key)
-            nxt = jax.vmap(eval_step)(tiled, action)
-            next_obs = nxt.info.get("final_obs", nxt.obs)  # before any auto-reset
-            return knn_entropy(next_obs, k=3, min_dist=1e-6)
+        n_states, n_samples = config.nse_states, config.nse_samples
+        tiled = jax.tree.map(lambda x: jnp.broadcast_to(x[:, None], (n_states, n_samples, *x.shape[1:])), starts)
 
-        keys = jax.random.split(jax.random.fold_in(sample_key, state.env_steps), config.nse_states)
-        return jnp.mean(jax.vmap(one_start)(starts, keys))
+        def sample_actions(obs: jax.Array, key: jax.Array) -> jax.Array:
+            return agent.act(state.agent, norm(state.obs_stats, obs), key)[0]  # (K, A)
+
+        keys = jax.random.split(jax.random.fold_in(sample_key, state.env_steps), n_states)
+        actions = jax.vmap(sample_actions)(tiled.obs, keys)  # (S, K, A)
+        # One vmap over all S * K copies: batching the MJX step once more per nested vmap level is what its
+        # tracing costs (attempt 16), and the copies are independent.
+        flat = jax.tree.map(lambda x: jnp.reshape(x, (n_states * n_samples, *x.shape[2:])), (tiled, actions))
+        nxt = jax.vmap(eval_step)(*flat)
+        next_obs = nxt.info.get("final_obs", nxt.obs)  # (S * K, obs): before any auto-reset
+        next_obs = jnp.reshape(next_obs, (n_states, n_samples, -1))
+        return jnp.mean(jax.vmap(lambda x: knn_entropy(x, k=3, min_dist=1e-6))(next_obs))
 
     def evaluate(state: Any) -> Metrics:
         eval_keys = jax.random.split(jax.random.fold_in(state.eval_key, state.env_steps), config.eval_episodes)
@@ -191,28 +197,19 @@ def make_update_agent(
 ) -> Callable[[TrainState, jax.Array], tuple[TrainState, Metrics]]:
     """`update_agent(state, key)`: `updates_per_vector_step` updates on minibatches sampled from the buffer.
 
-    The update half of a training vector step (the benchmark also times it alone, without the physics). All the
-    minibatches of the vector step are drawn and normalized at once, before the update loop, as Brax does: the buffer
-    and the normalization statistics do not change during the loop, so the minibatches are distributed as if drawn
-    one per update, and the loop body is the gradient update alone (one gather and normalization per vector step,
-    not per update).
+    The update half of a training vector step (the benchmark also times it alone, without the physics).
     """
     norm = observation_norm(config)
-    n_updates = config.updates_per_vector_step
 
     def update_agent(state: TrainState, key: jax.Array) -> tuple[TrainState, Metrics]:
-        sample_key, loss_key = jax.random.split(key)
-        batches = buffer_lib.sample(state.buffer, sample_key, (n_updates, config.batch_size))  # (U, B, ...)
-        batches = batches.replace(
-            obs=norm(state.obs_stats, batches.obs), next_obs=norm(state.obs_stats, batches.next_obs)
-        )
+        def one_update(agent_state: PyTree, update_key: jax.Array) -> tuple[PyTree, Metrics]:
+            sample_key, loss_key = jax.random.split(update_key)
+            batch = buffer_lib.sample(state.buffer, sample_key, config.batch_size)
+            batch = batch.replace(obs=norm(state.obs_stats, batch.obs), next_obs=norm(state.obs_stats, batch.next_obs))
+            return agent.update(agent_state, batch, loss_key)
 
-        def one_update(agent_state: PyTree, xs: tuple[Transition, jax.Array]) -> tuple[PyTree, Metrics]:
-            batch, update_key = xs
-            return agent.update(agent_state, batch, update_key)
-
-        xs = (batches, jax.random.split(loss_key, n_updates))
-        agent_state, metrics = jax.lax.scan(one_update, state.agent, xs, unroll=config.update_unroll)
+        keys = jax.random.split(key, config.updates_per_vector_step)
+        agent_state, metrics = jax.lax.scan(one_update, state.agent, keys, unroll=config.update_unroll)
         new_state = state.replace(agent=agent_state, updates=state.updates + config.updates_per_vector_step)
         return new_state, jax.tree.map(jnp.mean, metrics)
 

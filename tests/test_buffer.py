@@ -40,25 +40,6 @@ def test_sample_only_from_filled_rows():
     np.testing.assert_array_equal(batch["x"][:, 0], ids)
 
 
-def test_sample_with_a_shape_draws_every_minibatch_at_once():
-    """`batch_size` as a shape (updates, batch): one gather, leading axes (U, B), uniform over the filled rows."""
-    buf = buffer_lib.init({"x": jnp.zeros(2), "id": jnp.zeros(())}, capacity=100)
-    buf = buffer_lib.add(buf, items(0, 10))
-    sample = jax.jit(buffer_lib.sample, static_argnums=2)
-    batch = sample(buf, jax.random.PRNGKey(3), (64, 256))
-    ids = np.asarray(batch["id"]).astype(int)
-    assert ids.shape == (64, 256) and batch["x"].shape == (64, 256, 2)
-    np.testing.assert_array_equal(batch["x"][..., 1], -ids)
-    counts = np.bincount(ids.ravel(), minlength=10)
-    assert counts.size == 10  # only the 10 filled rows
-    # Uniform: chi-square with 9 degrees of freedom stays below its 0.999 quantile (27.9) for a fair draw.
-    expected = ids.size / 10
-    assert np.sum((counts - expected) ** 2 / expected) < 27.9
-    assert not np.array_equal(ids[0], ids[1])  # the minibatches differ from one another
-    hlo = jax.jit(buffer_lib.sample, static_argnums=2).lower(buf, jax.random.PRNGKey(3), (64, 256)).as_text()
-    assert hlo.count('"stablehlo.gather"(') == 1
-
-
 def test_add_is_in_place_in_compiled_program():
     """The insert lowers to one scatter (no full-buffer copy such as a concatenate or a roll of 1000 rows)."""
     buf = buffer_lib.init({"x": jnp.zeros(2), "id": jnp.zeros(())}, capacity=1000)

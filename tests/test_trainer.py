@@ -165,23 +165,6 @@ def test_evaluation_on_an_auto_resetting_env_equals_the_default_eval_env():
     assert float(got["eval/episode_length"]) == 1.0  # onestep: every episode ends after its first step
 
 
-def test_update_loop_body_has_no_gather():
-    """A vector step's minibatches are drawn before its update loop (attempt 15): the loop body, the gradient update
-    alone, gathers nothing (the SAC update has no gather of its own), and the whole update half gathers once."""
-    from mnse_jax.agents import make_agent
-    from mnse_jax.envs import spec
-    from mnse_jax.trainer import make_update_agent
-
-    config = tiny(updates_per_step=1.0)
-    trainer = make_trainer(config)
-    update_agent = make_update_agent(config, make_agent(config, *spec(trainer.env)))
-    state = jax.eval_shape(trainer.init, jax.random.PRNGKey(0))
-    hlo = jax.jit(update_agent).lower(state, jax.random.PRNGKey(1)).as_text()
-    assert hlo.count('"stablehlo.gather"(') == 1
-    loop = hlo[hlo.index("stablehlo.while") :]
-    assert "stablehlo.gather" not in loop
-
-
 def test_mnse_update_lowers_without_gather_or_scatter():
     """The action map and the inverse-dynamics likelihood use masked sums: no scatter-add in the gradient."""
     from mnse_jax.agents import make_agent
