@@ -99,10 +99,9 @@ def compile_ahead(
     Programs named in `skip` (a resumed run never calls `init` or `prefill`) are lowered, for the avals of the
     next, but not compiled: they stay the jitted functions of `fns`.
 
-    The programs are lowered in the order init, evaluate, chunk, prefill, longest compile first, each on init's
-    output avals, which every later state shares: `evaluate`'s compile then overlaps the other lowerings, and the
-    chunk's starts before the prefill's (attempt 17). A program is lowered again in the unexpected case that the
-    state's avals change from one program to the next.
+    `evaluate`, the program that takes longest to compile, is lowered second (on init's output avals, which every
+    later state shares), so its compile overlaps the lowering of `prefill` and `chunk` instead of following it; it
+    is lowered again in the unexpected case that the chunk's output avals differ.
 
     `timings`, if given, receives per program the seconds since the call when its lowering started and ended and
     when its compile ended (`lower_start`, `lower_end`, `compiled`), to show the critical path.
@@ -129,18 +128,11 @@ def compile_ahead(
 
         state = submit("init", keys)
         submit("evaluate", state)
-        chunk_out = submit("chunk", state)
-        prefill_out = submit("prefill", state)
-        if not _same_avals(prefill_out, state):  # not expected: lower again in the order the programs run
-            chunk_out = submit("chunk", prefill_out)
-        if not _same_avals(chunk_out, state):
+        chunk_out = submit("chunk", submit("prefill", state))
+        same = jax.tree.structure(chunk_out) == jax.tree.structure(state)
+        if not same or jax.tree.leaves(chunk_out) != jax.tree.leaves(state):
             submit("evaluate", chunk_out)
         return Compiled(**{name: programs[name] if name in skip else programs[name].result() for name in _NAMES})
-
-
-def _same_avals(a: Any, b: Any) -> bool:
-    """Whether two trees of ShapeDtypeStructs have the same structure and leaves (shape, dtype, placement)."""
-    return jax.tree.structure(a) == jax.tree.structure(b) and jax.tree.leaves(a) == jax.tree.leaves(b)
 
 
 def parallel_compile_on(config: TrainConfig) -> bool:

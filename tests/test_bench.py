@@ -213,8 +213,8 @@ def test_quick_compile_section_follows_the_parallel_compile_path(tmp_path):
         comp["run_s_by_program"].keys() == comp["memory_by_program"].keys() == {"init", "prefill", "chunk", "evaluate"}
     )
     assert comp["to_first_eval_s"] >= comp["startup_s"] > comp["compile_s"] > 0
-    timeline = comp["compile_timeline_s"]  # longest compile first: evaluate right after init, chunk before prefill
-    assert sorted(timeline, key=lambda n: timeline[n]["lower_start"]) == ["init", "evaluate", "chunk", "prefill"]
+    timeline = comp["compile_timeline_s"]  # evaluate is lowered second, right after init
+    assert sorted(timeline, key=lambda n: timeline[n]["lower_start"]) == ["init", "evaluate", "prefill", "chunk"]
     for t in timeline.values():
         assert 0 <= t["lower_start"] <= t["lower_end"] <= t["compiled"] <= comp["compile_s"]
 
