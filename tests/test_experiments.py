@@ -154,3 +154,16 @@ def test_compile_concurrency_script_on_pointmass(tmp_path):
     )
     bad = subprocess.run([*cmd[:2], "--modes", "seq,fast", "--", *tiny], capture_output=True, text=True, env=env)
     assert bad.returncode != 0 and "allowed: seq, thread, pipe" in bad.stderr + bad.stdout
+
+
+def test_update_cost_counts_mnse_above_sac(tmp_path):
+    """XLA's cost analysis of the fused update: MNSE's inverse-dynamics model and theta step add FLOPs and bytes
+    over SAC (small sizes; the ratio at ant sizes is in docs/performance.md)."""
+    import update_cost
+
+    args = ["--obs", "5", "--act", "2", "--batch", "16", "--hidden", "32,32", "--out", str(tmp_path)]
+    record = update_cost.main(args)
+    sac, mnse = record["algos"]["sac"], record["algos"]["mnse"]
+    assert sac["flops_over_base"] == 1.0 and mnse["flops"] > sac["flops"] > 0
+    assert mnse["bytes_accessed"] > sac["bytes_accessed"] > 0
+    assert json.loads((tmp_path / "update_cost.json").read_text())["sizes"]["hidden"] == [32, 32]
