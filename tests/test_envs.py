@@ -329,9 +329,8 @@ def test_mjx_hopper_deadzone_rollout() -> None:
 
 def test_train_and_eval_envs_share_one_trace_of_the_physics(monkeypatch):
     """make_pair builds both stacks on one TracedOnce: lowering the four programs and `spec` traces the inner
-    env's reset and step once each (before attempt 14: 4 resets and 2 steps), and the programs are unchanged."""
+    env's reset and step once each (before attempt 14: 4 resets and 2 steps)."""
     from mnse_jax import TrainConfig, make_trainer
-    from mnse_jax.envs import PointMass
 
     calls = {"reset": 0, "step": 0}
     reset, step = PointMass.reset, PointMass.step
@@ -371,3 +370,5 @@ def test_traced_once_passes_outer_info_through_and_checks_its_base():
         make("pointmass", base=traced(env).env)
     with pytest.raises(ValueError, match="base env fixes the physics"):
         make("ant", base=traced(env), solver_iterations=2)
+    with pytest.raises(ValueError, match="auto_reset=False is not allowed"):
+        make_pair("pointmass", auto_reset=False)

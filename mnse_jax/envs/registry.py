@@ -108,7 +108,9 @@ def make(
 def make_pair(name: str, **kwargs: object) -> tuple[Env, Env]:
     """The auto-resetting training env and the evaluation env (no auto-reset) of ``make(name, **kwargs)``, built on
     one ``TracedOnce`` physics env so that tracing the MJX reset and step happens once for both."""
-    kwargs = {k: v for k, v in kwargs.items() if k != "auto_reset"}
+    if "auto_reset" in kwargs or "base" in kwargs:
+        bad = "auto_reset" if "auto_reset" in kwargs else "base"
+        raise ValueError(f"{bad}={kwargs[bad]!r} is not allowed in make_pair: it builds both stacks on a new base")
     env = make(name, **kwargs)
     physics = ("backend", "solver_iterations", "ls_iterations")
     eval_kwargs = {k: v for k, v in kwargs.items() if k not in physics}
