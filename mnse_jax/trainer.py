@@ -100,8 +100,10 @@ def make_evaluate(
     next-state entropy reads the true next observation (`info["final_obs"]`).
     """
 
-    # Jitted once, so every call site below reuses one Python trace of the MJX code per state shape (vmap batches
-    # the traced program); XLA still compiles each call site.
+    # Jitted once, so every call site below reuses one Python trace of the wrapper stack per state shape (vmap
+    # batches the traced program). The MJX code inside is traced once for this and the training env by their shared
+    # envs.TracedOnce layer, where `make_pair` built them; these jits also cover an env given without one. XLA still
+    # compiles each call site.
     eval_reset, eval_step = jax.jit(eval_env.reset), jax.jit(eval_env.step)
 
     def next_state_entropy(state: Any, starts: State, sample_key: jax.Array) -> jax.Array:
@@ -226,7 +228,7 @@ def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env |
     obs_size, act_size = spec(env)
     agent = make_agent(config, obs_size, act_size)
     n_envs = config.num_envs
-    reset_fn, step_fn = jax.vmap(jax.jit(env.reset)), jax.vmap(jax.jit(env.step))  # one trace: prefill, chunk
+    reset_fn, step_fn = jax.vmap(jax.jit(env.reset)), jax.vmap(jax.jit(env.step))  # one wrapper trace: prefill, chunk
     actuator = DEFAULT_ACTUATOR[config.env] if config.actuator == "default" else config.actuator
 
     norm = observation_norm(config)

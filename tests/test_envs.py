@@ -360,7 +360,7 @@ def test_traced_once_passes_outer_info_through_and_checks_its_base():
     """The outer wrappers' info keys bypass the shared jit and come back unchanged; a base must be TracedOnce."""
     env, eval_env = make_pair("pointmass", eap=0.5)
     state = jax.jit(env.reset)(jax.random.PRNGKey(0))
-    own = set(traced(env)._own_keys(jax.random.PRNGKey(0)))
+    own = set(traced(env)._own_keys())
     assert {"final_obs", "steps", "redundant_fraction"}.isdisjoint(own)
     nxt = jax.jit(env.step)(state, jnp.full((env.action_size,), 0.3))
     assert set(nxt.info) == set(state.info)

@@ -103,10 +103,10 @@ class TracedOnce(Wrapper):
         self._step = jax.jit(env.step)
         self._info_keys: tuple[str, ...] | None = None
 
-    def _own_keys(self, rng: jax.Array) -> tuple[str, ...]:
-        """The inner env's info keys, from an abstract reset (the same cached trace `reset` uses)."""
+    def _own_keys(self) -> tuple[str, ...]:
+        """The inner env's info keys: from the last reset, else from an abstract one (the cached trace `reset` uses)."""
         if self._info_keys is None:
-            self._info_keys = tuple(jax.eval_shape(self._reset, rng).info)
+            self._info_keys = tuple(jax.eval_shape(self._reset, jax.random.PRNGKey(0)).info)
         return self._info_keys
 
     def reset(self, rng: jax.Array) -> State:
@@ -117,7 +117,7 @@ class TracedOnce(Wrapper):
 
     def step(self, state: State, action: jax.Array) -> State:
         """The inner step on the inner env's own info keys; the other keys pass through unchanged."""
-        keys = self._own_keys(jax.random.PRNGKey(0))
+        keys = self._own_keys()
         own = state.replace(info={k: state.info[k] for k in keys})
         nstate = self._step(own, action)
         return nstate.replace(info={**state.info, **nstate.info})
