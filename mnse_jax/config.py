@@ -11,9 +11,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from mnse_jax.algorithms import ALGO_NAMES as ALGOS
 from mnse_jax.presets import PRESETS
 
-ALGOS = ("sac", "mnse", "td3", "noveld", "minred", "ppo")
 BACKENDS = ("mjx", "generalized", "positional", "spring")
 ACTIVATIONS = ("relu", "tanh", "silu", "elu")
 

@@ -16,14 +16,14 @@ import jax.numpy as jnp
 from brax.envs.base import Env, State
 from flax import struct
 
+from mnse_jax import algorithms, normalization
 from mnse_jax import buffer as buffer_lib
-from mnse_jax import normalization
 from mnse_jax.agents import make_agent
 from mnse_jax.config import TrainConfig
 from mnse_jax.entropy import knn_entropy
-from mnse_jax.envs import DEFAULT_ACTUATOR, redundant_mask, spec
 from mnse_jax.envs import make as make_env
 from mnse_jax.envs import make_pair as make_env_pair
+from mnse_jax.envs import spec
 from mnse_jax.types import Agent, Metrics, PyTree, Transition
 
 
@@ -229,7 +229,8 @@ def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env |
     agent = make_agent(config, obs_size, act_size)
     n_envs = config.num_envs
     reset_fn, step_fn = jax.vmap(jax.jit(env.reset)), jax.vmap(jax.jit(env.step))  # one wrapper trace: prefill, chunk
-    actuator = DEFAULT_ACTUATOR[config.env] if config.actuator == "default" else config.actuator
+    algorithm = algorithms.get(config.algo)
+    step_metrics = algorithm.load("step_metrics") if algorithm.step_metrics else None
 
     norm = observation_norm(config)
 
@@ -292,8 +293,8 @@ def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env |
             "finished_episodes": jnp.sum(done),
             "redundant_fraction": jnp.mean(nxt.info["redundant_fraction"]),
         }
-        if "e" in extras:  # the same inner actions through the identity map, for comparison with f_theta
-            metrics["inner_redundant_fraction"] = jnp.mean(redundant_mask(extras["e"], config.eap, actuator))
+        if step_metrics is not None:  # the algorithm's own diagnostics of its action extras
+            metrics.update(step_metrics(extras, config))
         return new_state, metrics
 
     update_agent = make_update_agent(config, agent)

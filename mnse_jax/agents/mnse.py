@@ -127,3 +127,11 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         return new_state, metrics
 
     return Agent(init=init, act=act, mode=act_mode, random_act=random_act, update=update)
+
+
+def step_metrics(extras: dict[str, jax.Array], config: TrainConfig) -> Metrics:
+    """The inner actions e through the identity map: the redundant share that f_theta is compared with."""
+    from mnse_jax.envs import DEFAULT_ACTUATOR, redundant_mask  # late: envs imports brax
+
+    actuator = DEFAULT_ACTUATOR[config.env] if config.actuator == "default" else config.actuator
+    return {"inner_redundant_fraction": jnp.mean(redundant_mask(extras["e"], config.eap, actuator))}
