@@ -329,7 +329,7 @@ def test_mjx_hopper_deadzone_rollout() -> None:
 
 def test_train_and_eval_envs_share_one_trace_of_the_physics(monkeypatch):
     """make_pair builds both stacks on one TracedOnce: lowering the four programs and `spec` traces the inner
-    env's reset and step once each (before attempt 14: 4 resets and 2 steps)."""
+    env's reset and step once each (a TracedOnce per stack traced 4 resets and 2 steps)."""
     from mnse_jax import TrainConfig, make_trainer
 
     calls = {"reset": 0, "step": 0}

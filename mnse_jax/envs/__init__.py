@@ -1,14 +1,13 @@
-"""Environments for MNSE: nonlinear actuators, auto-reset with final_obs, toy envs and a registry."""
+"""Environments for MNSE: nonlinear actuators, auto-reset with final_obs, toy envs and the env registry."""
 
-import contextlib
-import io
+from mnse_jax.envs.warp_messages import import_mjx
 
-# mujoco.mjx prints "Failed to import warp" on import when its optional Warp backend is absent; we use the JAX
-# backend, so keep that line out of every command's output.
-with contextlib.redirect_stdout(io.StringIO()):
-    import mujoco.mjx  # noqa: F401
+import_mjx()  # before brax imports mujoco.mjx: without its "Failed to import warp" lines
 
-from mnse_jax.envs.actuators import (
+from brax.envs.base import Env, State  # noqa: E402
+
+from mnse_jax.envs import registry  # noqa: E402
+from mnse_jax.envs.actuators import (  # noqa: E402
     ACTUATORS,
     ActuatorWrapper,
     apply_actuator,
@@ -16,27 +15,45 @@ from mnse_jax.envs.actuators import (
     redundant_mask,
     saturation,
 )
-from mnse_jax.envs.onestep import OneStep
-from mnse_jax.envs.pointmass import PointMass, PointMassState
-from mnse_jax.envs.registry import DEFAULT_ACTUATOR, ENV_NAMES, make, make_pair, spec, traced
-from mnse_jax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, TracedOnce
+from mnse_jax.envs.onestep import OneStep  # noqa: E402
+from mnse_jax.envs.pointmass import PointMass, PointMassState  # noqa: E402
+from mnse_jax.envs.registry import (  # noqa: E402
+    DEFAULT_ACTUATOR,
+    ENV_NAMES,
+    ENVS,
+    PHYSICS_ENVS,
+    EnvSpec,
+    make,
+    make_pair,
+    resolve_actuator,
+    spec,
+    traced,
+)
+from mnse_jax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, TracedOnce  # noqa: E402
 
 __all__ = [
     "ACTUATORS",
     "DEFAULT_ACTUATOR",
+    "ENVS",
     "ENV_NAMES",
+    "PHYSICS_ENVS",
     "ActuatorWrapper",
     "AutoResetWrapper",
+    "Env",
+    "EnvSpec",
     "EpisodeWrapper",
     "OneStep",
     "PointMass",
     "PointMassState",
+    "State",
     "TracedOnce",
     "apply_actuator",
     "deadzone",
     "make",
     "make_pair",
     "redundant_mask",
+    "registry",
+    "resolve_actuator",
     "saturation",
     "spec",
     "traced",

@@ -1,13 +1,20 @@
-"""``make``: build AutoReset(Episode(Actuator(base_env))) by name; ``spec``: shapes without running reset.
+"""The environment registry (``ENVS``: one ``EnvSpec`` per env) and ``make``, which builds an env stack by name.
 
-Physics envs come from ``brax.envs.get_environment`` (MJX by default); ``pointmass`` and ``onestep`` are
-the pure-JAX envs of this package. Paper appendix E (table 2) fixes the actuator kind per env
-(``DEFAULT_ACTUATOR``); the EAP is left to the caller (eap = 1 makes every actuator the identity).
+``make`` builds AutoReset(Episode(Actuator(TracedOnce(base_env)))); ``spec`` gives shapes without running reset.
+Physics envs come from ``brax.envs.get_environment`` (MJX by default), built only when ``make`` needs them;
+``pointmass`` and ``onestep`` are the pure-JAX envs of this package. Adding an environment: its module (an
+``Env``) and one ``EnvSpec`` below. Paper appendix E (table 2) fixes the actuator kind per env
+(``EnvSpec.actuator``) and the EAP of the paper's experiments (``EnvSpec.paper_eap``, data only: ``make``'s
+``eap`` defaults to 1, which makes every actuator the identity).
 """
 
 from __future__ import annotations
 
+import functools
 import numbers
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from types import MappingProxyType
 
 import brax.envs
 import jax
@@ -18,24 +25,6 @@ from mnse_jax.envs.onestep import OneStep
 from mnse_jax.envs.pointmass import PointMass
 from mnse_jax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, TracedOnce
 
-PHYSICS_ENVS: tuple[str, ...] = ("ant", "halfcheetah", "hopper", "walker2d", "humanoid")
-ENV_NAMES: tuple[str, ...] = (*PHYSICS_ENVS, "pointmass", "onestep")
-DEFAULT_ACTUATOR: dict[str, str] = {
-    "ant": "saturation",
-    "halfcheetah": "saturation",
-    "hopper": "deadzone",
-    "walker2d": "deadzone",
-    "humanoid": "deadzone",
-    "pointmass": "deadzone",
-    "onestep": "none",
-}
-# fresh_reset=None picks this: re-sample the goal on every auto-reset of pointmass (cheap, and a cached
-# first state would give each env one fixed goal for the whole run); brax's cached reset elsewhere.
-DEFAULT_FRESH_RESET: dict[str, bool] = {
-    **dict.fromkeys(PHYSICS_ENVS, False),
-    "pointmass": True,
-    "onestep": False,
-}
 BACKENDS: tuple[str, ...] = ("mjx", "generalized", "positional", "spring")
 
 
@@ -45,6 +34,98 @@ def _check_positive_int(name: str, value: object, allow_none: bool) -> None:
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or value < 1:
         allowed = "None or an int >= 1" if allow_none else "an int >= 1"
         raise ValueError(f"{name}={value!r} is not allowed; expected {allowed}")
+
+
+@dataclass(frozen=True)
+class EnvSpec:
+    """What ``make`` and the configuration need to know about one environment."""
+
+    name: str
+    factory: Callable[[str], Env]
+    """``backend -> Env``: the bare env (called by ``make`` only; toy envs ignore the backend)."""
+    actuator: str
+    """Default actuator kind (``actuator="default"``), paper table 2."""
+    paper_eap: float | None
+    """The EAP of the paper's experiments for this env (table 2); None where the paper has none. Data only."""
+    solver: tuple[int, int] | None
+    """Brax's MJX solver setting ``(opt.iterations, opt.ls_iterations)`` that ``make`` keeps unless overridden;
+    None: no physics solver (``solver_iterations``/``ls_iterations`` are then an error)."""
+    episode_length: int = 1000
+    """Time limit in env steps; ``make``'s and the configuration's default (1000) equals every entry's (tested)."""
+    fresh_reset: bool = False
+    """``fresh_reset=None`` picks this: re-sample the initial state on auto-reset instead of replaying the first."""
+
+    def __post_init__(self) -> None:
+        if self.actuator not in ACTUATORS:
+            raise ValueError(f"{self.name}: actuator={self.actuator!r} is not one of {ACTUATORS}")
+        if self.paper_eap is not None:
+            check_eap(self.paper_eap)
+        if self.solver is not None and (len(self.solver) != 2 or min(self.solver) < 1):
+            raise ValueError(f"{self.name}: solver={self.solver!r} must be None or two ints >= 1")
+        _check_positive_int("episode_length", self.episode_length, allow_none=False)
+
+    @property
+    def physics(self) -> bool:
+        """Whether the env runs a physics solver (a Brax env)."""
+        return self.solver is not None
+
+
+def _brax(name: str, backend: str) -> Env:
+    """Brax's env ``name`` on ``backend``."""
+    if backend not in BACKENDS:
+        raise ValueError(f"backend={backend!r} is not one of {BACKENDS}")
+    return brax.envs.get_environment(name, backend=backend)
+
+
+def register(*entries: EnvSpec) -> dict[str, EnvSpec]:
+    """Name -> entry, in the given order; a one-line ``ValueError`` when two entries share a name."""
+    names = [e.name for e in entries]
+    if len(set(names)) != len(names):
+        twice = sorted({n for n in names if names.count(n) > 1})
+        raise ValueError(f"env names must be unique; given twice: {', '.join(twice)}")
+    return {e.name: e for e in entries}
+
+
+def _physics(name: str, actuator: str, paper_eap: float, solver: tuple[int, int]) -> EnvSpec:
+    """The entry of Brax env ``name``, built lazily through ``brax.envs.get_environment``."""
+    return EnvSpec(name, functools.partial(_brax, name), actuator, paper_eap, solver)
+
+
+ENVS: dict[str, EnvSpec] = register(
+    # Solver settings are Brax's: ant.py/humanoid.py set 1/4; the others' XML sets iterations=4 and keeps
+    # MuJoCo's default ls_iterations=50.
+    _physics("ant", "saturation", 0.4, (1, 4)),
+    _physics("halfcheetah", "saturation", 0.4, (4, 50)),
+    _physics("hopper", "deadzone", 0.2, (4, 50)),
+    _physics("walker2d", "deadzone", 0.2, (4, 50)),
+    _physics("humanoid", "deadzone", 0.2, (1, 4)),
+    # Fresh resets re-sample the goal on every auto-reset (cheap; a cached first state would give each env one
+    # fixed goal for the whole run).
+    EnvSpec("pointmass", lambda backend: PointMass(), "deadzone", None, None, fresh_reset=True),
+    EnvSpec("onestep", lambda backend: OneStep(), "none", None, None),
+)
+ENV_NAMES: tuple[str, ...] = tuple(ENVS)
+PHYSICS_ENVS: tuple[str, ...] = tuple(n for n, s in ENVS.items() if s.physics)
+# Read-only views of the entries, kept under their old names.
+DEFAULT_ACTUATOR: Mapping[str, str] = MappingProxyType({n: s.actuator for n, s in ENVS.items()})
+DEFAULT_FRESH_RESET: Mapping[str, bool] = MappingProxyType({n: s.fresh_reset for n, s in ENVS.items()})
+
+
+def get(name: str) -> EnvSpec:
+    """The registry entry of ``name``; a one-line ``ValueError`` naming the allowed names otherwise."""
+    if not isinstance(name, str) or name not in ENVS:
+        raise ValueError(f"env={name!r} is not allowed; allowed: {', '.join(ENVS)}")
+    return ENVS[name]
+
+
+def resolve_actuator(env: str, actuator: str) -> str:
+    """The actuator kind that ``actuator`` means for ``env``: "default" is the entry's (paper table 2)."""
+    entry = get(env)
+    if actuator == "default":
+        return entry.actuator
+    if not isinstance(actuator, str) or actuator not in ACTUATORS:
+        raise ValueError(f"actuator={actuator!r} is not allowed; allowed: {', '.join(('default', *ACTUATORS))}")
+    return actuator
 
 
 def make(
@@ -62,20 +143,16 @@ def make(
 ) -> Env:
     """Return AutoReset(Episode(Actuator(TracedOnce(base)))) for env ``name`` (no AutoReset if ``auto_reset=False``).
 
-    ``actuator="default"`` takes ``DEFAULT_ACTUATOR[name]``; ``solver_iterations``/``ls_iterations``
+    ``actuator="default"`` takes the entry's (``resolve_actuator``); ``solver_iterations``/``ls_iterations``
     override MJX's ``opt.iterations``/``opt.ls_iterations`` (None keeps brax's per-env setting; physics
-    envs only). ``backend`` is ignored by pointmass/onestep. ``fresh_reset`` (None: per-env default)
+    envs only). ``backend`` is ignored by pointmass/onestep. ``fresh_reset`` (None: the entry's)
     re-samples the initial state on auto-reset instead of replaying the cached first one. ``base``: the
     ``TracedOnce`` layer of another stack (``traced(other)``) to build on, so both share one trace of the physics;
     it fixes the physics, so ``backend`` and the solver settings must then be left at their defaults
     (``make_pair`` builds such a pair).
     """
-    if not isinstance(name, str) or name not in ENV_NAMES:
-        raise ValueError(f"env name={name!r} is not one of {ENV_NAMES}")
-    if actuator == "default":
-        actuator = DEFAULT_ACTUATOR[name]
-    if not isinstance(actuator, str) or actuator not in ACTUATORS:
-        raise ValueError(f"actuator={actuator!r} is not one of {('default', *ACTUATORS)}")
+    entry = get(name)
+    actuator = resolve_actuator(name, actuator)
     check_eap(eap)
     if isinstance(eap, bool) or not isinstance(eap, numbers.Real):
         raise ValueError(f"eap={eap!r} must be a Python number in (0, 1]")
@@ -85,12 +162,12 @@ def make(
     if not isinstance(auto_reset, bool):
         raise ValueError(f"auto_reset={auto_reset!r} must be a bool")
     if fresh_reset is None:
-        fresh_reset = DEFAULT_FRESH_RESET[name]
+        fresh_reset = entry.fresh_reset
     if not isinstance(fresh_reset, bool):
         raise ValueError(f"fresh_reset={fresh_reset!r} must be None or a bool")
 
     if base is None:
-        base = _make_base(name, backend, solver_iterations, ls_iterations)
+        base = _make_base(entry, backend, solver_iterations, ls_iterations)
     elif not isinstance(base, TracedOnce):
         raise ValueError(f"base={type(base).__name__} is not allowed; expected a TracedOnce env (traced(other_env))")
     elif (backend, solver_iterations, ls_iterations) != ("mjx", None, None):
@@ -126,26 +203,21 @@ def traced(env: Env) -> TracedOnce:
     return env
 
 
-def _make_base(name: str, backend: str, solver_iterations: int | None, ls_iterations: int | None) -> TracedOnce:
-    """The physics (or toy) env with its solver overrides, wrapped in ``TracedOnce``."""
-    if name in PHYSICS_ENVS:
-        if backend not in BACKENDS:
-            raise ValueError(f"backend={backend!r} is not one of {BACKENDS}")
-        env = brax.envs.get_environment(name, backend=backend)
-        overrides = {}
-        if solver_iterations is not None:
-            overrides["opt.iterations"] = int(solver_iterations)
-        if ls_iterations is not None:
-            overrides["opt.ls_iterations"] = int(ls_iterations)
-        if overrides:
-            env.sys = env.sys.tree_replace(overrides)
-    else:
-        if solver_iterations is not None or ls_iterations is not None:
-            raise ValueError(
-                f"solver_iterations={solver_iterations!r}, ls_iterations={ls_iterations!r}: {name} has no "
-                f"physics solver; pass None (solver options apply to {PHYSICS_ENVS})"
-            )
-        env = PointMass() if name == "pointmass" else OneStep()
+def _make_base(entry: EnvSpec, backend: str, solver_iterations: int | None, ls_iterations: int | None) -> TracedOnce:
+    """The entry's bare env with its solver overrides, wrapped in ``TracedOnce``."""
+    if not entry.physics and (solver_iterations is not None or ls_iterations is not None):
+        raise ValueError(
+            f"solver_iterations={solver_iterations!r}, ls_iterations={ls_iterations!r}: {entry.name} has no "
+            f"physics solver; pass None (solver options apply to {PHYSICS_ENVS})"
+        )
+    env = entry.factory(backend)
+    overrides = {}
+    if solver_iterations is not None:
+        overrides["opt.iterations"] = int(solver_iterations)
+    if ls_iterations is not None:
+        overrides["opt.ls_iterations"] = int(ls_iterations)
+    if overrides:
+        env.sys = env.sys.tree_replace(overrides)
     return TracedOnce(env)
 
 
