@@ -2,7 +2,7 @@
 
 Brax 0.14.2's `brax.training` calls `jax.device_put_replicated`, which jax 0.11 removed. `install()` puts back a
 minimal equivalent (stack the value once per device and shard the stack over the devices). mnse_jax itself never
-calls this or any other removed API; only the baseline scripts in `experiments/` import this module.
+calls this or any other removed API; only the Brax baselines in `benchmarks/` import this module.
 """
 
 from __future__ import annotations

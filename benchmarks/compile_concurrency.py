@@ -1,7 +1,7 @@
-"""Can the four programs of an mnse_jax run be XLA-compiled concurrently in threads? (issue 6, start-up time)
+"""Can the four programs of an mnse_jax run be XLA-compiled concurrently in threads? (start-up time)
 
-    python experiments/compile_concurrency.py --json $OUT/ant.json --commit-abstract -- env=ant
-    python experiments/compile_concurrency.py --modes seq,thread -- env=pointmass      # CPU, ~30 s
+    python -m benchmarks.compile_concurrency --json $OUT/ant.json --commit-abstract -- env=ant
+    python -m benchmarks.compile_concurrency --modes seq,thread -- env=pointmass      # CPU, ~30 s
 
 For every mode, a *fresh* trainer + fresh jitted functions (compile_trainer(make_trainer(config))) are built, so no
 jaxpr / lowering / executable cache of an earlier mode can be hit:
@@ -35,6 +35,7 @@ import numpy as np
 
 from mnse_jax.cli import parse_args
 from mnse_jax.programs import commit, committed_spec, compile_trainer, seed_keys
+from mnse_jax.provenance import provenance
 from mnse_jax.trainer import make_trainer
 
 PROGRAMS = ("init", "prefill", "chunk", "evaluate")
@@ -239,14 +240,9 @@ def main():
     assert not jax.config.jax_compilation_cache_dir and not jax.config.jax_enable_compilation_cache
     keys = seed_keys(config)
     report = dict(
-        command=" ".join(sys.argv),
-        date=time.strftime("%Y-%m-%d %H:%M:%S %Z"),
-        commit=os.environ.get("MNSE_COMMIT"),  # the device host's git metadata is stale: the caller passes it
+        provenance=provenance(),  # a copy without git metadata names its commit in MNSE_COMMIT
         argv=a.overrides,
         cpu_count=os.cpu_count(),
-        jax=jax.__version__,
-        device=str(jax.devices()[0]),
-        xla_flags=os.environ.get("XLA_FLAGS", ""),
         commit_abstract=a.commit_abstract,
         loadavg_start=Path("/proc/loadavg").read_text().split()[:3],
     )

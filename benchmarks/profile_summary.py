@@ -1,4 +1,4 @@
-"""Where a compiled program's time goes: one call under `jax.profiler.trace`, summarized per work unit (issue 6).
+"""Where a compiled program's time goes: one call under `jax.profiler.trace`, summarized per work unit.
 
 `profiled(fn, carry, units)` runs `carry = fn(carry)` once more inside a trace, reads the trace back with
 `jax.profiler.ProfileData` and returns, for every line of the device planes (on a GPU: the CUDA streams with their

@@ -1,27 +1,28 @@
 """Our SAC against Brax's `brax.training.agents.sac.train` on MJX ant, matched settings, one process, one device.
 
-    python experiments/ant_sac_vs_brax.py --out results/ant_sac_vs_brax --steps 1000000
+    python -m benchmarks.sac_vs_brax --out results/ant_sac_vs_brax --steps 1000000
 
 Writes, under --out: `ours_metrics.jsonl` (our run's metrics), `brax_metrics.jsonl` (Brax's progress_fn records,
-appended as they arrive), and `summary.json` (settings, device, versions, env steps/s, final returns). Run
-`experiments/plot_ant_sac_vs_brax.py` on the folder for the comparison figure. Brax's trainer needs
-`experiments/brax_shim.py` on jax >= 0.11.
+appended as they arrive), and `summary.json` (provenance, settings, env steps/s, final returns). Run
+`python -m experiments.plot_results` on the folder for the comparison figure. Brax's trainer needs
+`benchmarks/brax_shim.py` on jax >= 0.11.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import platform
 import shutil
-import sys
 import time
 from pathlib import Path
 
-import jax
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+from benchmarks import brax_shim
+from mnse_jax.config import TrainConfig
+from mnse_jax.metrics import MetricsWriter, read_metrics
+from mnse_jax.provenance import provenance
+from mnse_jax.run import run
 
 # Matched settings (Brax's names on the right). Brax's SAC fixes the target entropy at -0.5 |A|: we match it.
 MATCHED = {
@@ -44,27 +45,7 @@ MATCHED = {
 }
 
 
-def versions() -> dict[str, str]:
-    import brax
-    import flax
-    import mujoco
-    import optax
-
-    return {
-        "jax": jax.__version__,
-        "brax": brax.__version__,
-        "mujoco": mujoco.__version__,
-        "flax": flax.__version__,
-        "optax": optax.__version__,
-        "python": platform.python_version(),
-    }
-
-
 def run_ours(out: Path, steps: int, eval_every: int, seed: int) -> dict:
-    from mnse_jax.config import TrainConfig
-    from mnse_jax.metrics import read_metrics
-    from mnse_jax.run import run
-
     config = TrainConfig.from_preset(
         "fast",
         env="ant",
@@ -97,13 +78,9 @@ def run_ours(out: Path, steps: int, eval_every: int, seed: int) -> dict:
 
 
 def run_brax(out: Path, steps: int, num_evals: int, seed: int) -> dict:
-    import brax_shim
-
     shim_needed = brax_shim.install()
     from brax import envs
     from brax.training.agents.sac import train as brax_sac
-
-    from mnse_jax.metrics import MetricsWriter
 
     env = envs.get_environment("ant", backend="mjx")
     start = time.perf_counter()
@@ -169,10 +146,7 @@ def main() -> None:
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     summary = {
-        "command": " ".join(sys.argv),
-        "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
-        "device": str(jax.devices()[0].device_kind),
-        "versions": versions(),
+        "provenance": provenance(),
         "matched_settings": MATCHED,
         "steps": args.steps,
     }

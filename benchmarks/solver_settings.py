@@ -1,6 +1,6 @@
 """Effect of MuJoCo's solver settings on returns and speed: Brax's per-env default vs a cheaper setting.
 
-    python experiments/solver_settings.py --out results/solver_settings --envs halfcheetah,hopper,walker2d \
+    python -m benchmarks.solver_settings --out results/solver_settings --envs halfcheetah,hopper,walker2d \
         --settings default,1x4 --seeds 2 --steps 300000
 
 Brax leaves halfcheetah/hopper/walker2d on MuJoCo's default solver (4 iterations, 50 line-search iterations)
@@ -12,11 +12,9 @@ chosen on evidence. A setting is `default` or `<iterations>x<ls_iterations>`.
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from compare_algos import header, record, train_and_summarize
+from experiments.compare_algos import header, record, train_and_summarize
 
 
 def solver_overrides(setting: str) -> list[str]:

@@ -1,8 +1,8 @@
 """Startup time with the persistent compilation cache: the same short CLI run twice, cold then warm.
 
-    python experiments/startup_cache.py --out results/startup_cache --env pointmass --json pointmass.json \\
+    python -m benchmarks.startup_cache --out results/startup_cache --env pointmass --json pointmass.json \\
         -- preset=smoke num_envs=8 hidden=[32,32] learning_starts=400 log_every=400
-    python experiments/startup_cache.py --out results/startup_cache --env ant --json ant.json \\
+    python -m benchmarks.startup_cache --out results/startup_cache --env ant --json ant.json \\
         -- learning_starts=10000 log_every=10000 eval_every=10000
 
 Each run is a fresh `python -m mnse_jax.train` process with its own run directory and the same, initially empty,
@@ -14,7 +14,8 @@ training loop, i.e. after init and prefill, to the end of the first chunk: its c
 the files and bytes in the cache afterwards, and, from JAX's compile log (JAX_LOG_COMPILES=1 in the runs), the
 seconds spent tracing, lowering to MLIR and in XLA compilation, and the persistent-cache hits: the cache saves only
 the XLA compilation. Last, whether the metrics of every run agree (apart from timings).
-Writes `--out/--json` (command, date, device kind, jax version, git commit) and prints a table. JAX_COMPILATION_CACHE_*
+Writes `--out/--json` (with its provenance, taken after the runs so that this process holds no accelerator
+during them: command, date, device, versions, commit) and prints a table. JAX_COMPILATION_CACHE_*
 variables are removed from the runs' environment, so the `compile_cache=` key is what decides; JAX's own
 `jax_persistent_cache_min_compile_time_secs` (1 s) stays, as a user has it.
 """
@@ -31,30 +32,17 @@ import subprocess
 import sys
 import tempfile
 import time
-from importlib import metadata
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-
 # These import jax but start no backend, so the runs get the device to themselves.
-from mnse_jax.cli import parse_args  # noqa: E402
-from mnse_jax.metrics import read_metrics  # noqa: E402
+from mnse_jax.cli import parse_args
+from mnse_jax.metrics import read_metrics
+from mnse_jax.provenance import ROOT, provenance
 
 TIMING_KEYS = ("time_s", "env_steps_per_s")
 PHASES = {"tracing": "trace_s", "jaxpr to MLIR module conversion": "lower_s", "XLA compilation": "xla_compile_s"}
 PHASE_LINE = re.compile(r"Finished (tracing|jaxpr to MLIR module conversion|XLA compilation) .*? in ([0-9.]+) sec")
-
-
-def git_commit() -> str | None:
-    """HEAD of the checkout, with `+dirty` when the working tree differs from it; None outside git."""
-    try:
-        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=ROOT, capture_output=True, text=True, check=True)
-        status = subprocess.run(["git", "status", "--porcelain"], cwd=ROOT, capture_output=True, text=True)
-    except (OSError, subprocess.CalledProcessError):
-        return None
-    return head.stdout.strip() + ("+dirty" if status.stdout.strip() else "")
 
 
 def cache_size(directory: Path) -> dict[str, int]:
@@ -105,13 +93,6 @@ def one_run(name: str, keys: list[str], run_dir: Path, cache: Path, env: dict[st
     return result
 
 
-def device_kind() -> str:
-    """The default device of a fresh process (asked after the runs, so it holds no accelerator during them)."""
-    code = "import jax; d = jax.devices()[0]; print(d.platform, '|', d.device_kind)"
-    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
-    return proc.stdout.strip() or proc.stderr.strip()[-200:]
-
-
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, required=True)
@@ -135,12 +116,8 @@ def main() -> None:
     plan = [("off", "compile_cache=null")] if args.off else []
     plan += [("cold", f"compile_cache={cache}"), ("warm", f"compile_cache={cache}")]
     summary: dict[str, Any] = {
-        "command": " ".join([Path(sys.executable).name, *sys.argv]),
-        "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
+        "provenance": None,  # filled in after the runs (it starts a JAX backend in this process)
         "host": {"cpus": os.cpu_count(), "machine": platform.machine()},
-        "versions": {"jax": metadata.version("jax"), "jaxlib": metadata.version("jaxlib")},
-        "git_commit": git_commit(),
-        "xla_flags": os.environ.get("XLA_FLAGS"),
         "train_keys": keys,
         "runs": {},
     }
@@ -153,13 +130,14 @@ def main() -> None:
             brief = {k: v for k, v in result.items() if k != "records"}
             print(name, json.dumps(brief), flush=True)
     finally:
-        summary["device"] = device_kind()
+        summary["provenance"] = provenance()
         records = [r.pop("records") for r in summary["runs"].values()]
         summary["same_metrics"] = bool(records) and all(r == records[0] and r for r in records)
         (args.out / args.json).write_text(json.dumps(summary, indent=2) + "\n")
         if not args.keep:
             shutil.rmtree(work, ignore_errors=True)
-    print(f"\n{summary['device']}, jax {summary['versions']['jax']}, {args.env}: {' '.join(args.overrides)}")
+    prov = summary["provenance"]
+    print(f"\n{prov['device']['kind']}, jax {prov['versions']['jax']}, {args.env}: {' '.join(args.overrides)}")
     head = ("run", "wall s", "to 1st record s", "1st chunk time_s", "trace s", "lower s", "XLA s", "hits", "cache MB")
     widths = (6, 8, 17, 18, 9, 9, 8, 6, 10)
     print("".join(f"{h:>{w}}" if i else f"{h:<{w}}" for i, (h, w) in enumerate(zip(head, widths, strict=True))))

@@ -1,36 +1,31 @@
-"""XLA's cost analysis of one gradient update per algorithm: FLOPs and bytes accessed (issue 6, MNSE target).
+"""XLA's cost analysis of one gradient update per algorithm: FLOPs and bytes accessed (the MNSE cost target).
 
-    python experiments/update_cost.py --out results/update_cost            # ant sizes, batch 256, 256x256
-    python experiments/update_cost.py --algos sac,mnse,td3 --obs 17 --act 6 --out /tmp/c
+    python -m benchmarks.update_cost --out results/update_cost            # ant sizes, batch 256, 256x256
+    python -m benchmarks.update_cost --algos sac,mnse,td3 --obs 17 --act 6 --out /tmp/c
 
 Lowers and compiles `agent.update` (the fused update the training program runs, on a zero batch) for each
 algorithm with the given sizes and prints, per algorithm, XLA's FLOP and byte counts of the compiled program and
 their ratio to the first algorithm's. These counts fix what a compute- or bandwidth-bound update (many vmapped seeds)
 can cost at best, whatever the kernels: MNSE's second network (the inverse-dynamics model, its step and its second
 forward) is arithmetic SAC does not have. No timing; runs on any backend (the counts are the compiled program's,
-so they can differ slightly between backends). Writes `--out/update_cost.json` with the command, date, versions,
-device and git commit.
+so they can differ slightly between backends). Writes `--out/update_cost.json` with its provenance (command, date,
+device, versions, commit).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import sys
-import time
 from pathlib import Path
 from typing import Any
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+import jax
+import jax.numpy as jnp
 
-import jax  # noqa: E402
-import jax.numpy as jnp  # noqa: E402
-from startup_cache import git_commit  # noqa: E402  (experiments/ is on sys.path: the script's folder)
-
-from mnse_jax import TrainConfig  # noqa: E402
-from mnse_jax.agents import make_agent  # noqa: E402
-from mnse_jax.types import Transition  # noqa: E402
+from mnse_jax import TrainConfig
+from mnse_jax.agents import make_agent
+from mnse_jax.provenance import provenance
+from mnse_jax.types import Transition
 
 
 def zero_batch(config: TrainConfig, obs: int, act: int) -> Transition:
@@ -83,11 +78,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         r["bytes_over_base"] = r["bytes_accessed"] / max(base["bytes_accessed"], 1.0)
         print(f"{algo:8s} {r['flops'] / 1e6:15.1f} {r['bytes_accessed'] / 1e6:12.1f} {r['flops_over_base']:12.3f}")
     record = {
-        "command": " ".join([Path(sys.argv[0]).name, *(argv if argv is not None else sys.argv[1:])]),
-        "date": time.strftime("%Y-%m-%d %H:%M:%S UTC", time.gmtime()),
-        "device": str(jax.devices()[0].device_kind),
-        "versions": {"jax": jax.__version__},
-        "git_commit": git_commit(),
+        "provenance": provenance(None if argv is None else ["python", "-m", "benchmarks.update_cost", *argv]),
         "sizes": {"obs": a.obs, "act": a.act, "batch": a.batch, "hidden": list(hidden)},
         "algos": results,
     }

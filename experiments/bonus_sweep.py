@@ -1,24 +1,22 @@
 """The bonus-coefficient sweep of NovelD or MinRed (paper App. E: 5e-3 to 5e-1) as ONE compiled program.
 
-    python experiments/bonus_sweep.py --algo noveld --out results/sweep_noveld_ant -- env=ant eap=0.4 seeds=3
-    python experiments/bonus_sweep.py --algo minred --smoke --out /tmp/sweep     # CPU, pointmass, 1-2 min
-    python experiments/bonus_sweep.py --algo noveld --out results/sweep_noveld_ant --summarize-only
+    python -m experiments.bonus_sweep --algo noveld --out results/sweep_noveld_ant -- env=ant eap=0.4 seeds=3
+    python -m experiments.bonus_sweep --algo minred --smoke --out /tmp/sweep     # CPU, pointmass, 1-2 min
+    python -m experiments.bonus_sweep --algo noveld --out results/sweep_noveld_ant --summarize-only
 
 A thin wrapper over the trainer's `bonus_coefs` key: `python -m mnse_jax.train algo=noveld seeds=3
 bonus_coefs=[0.005,0.015,0.05,0.15,0.5]` trains every (coefficient, seed) pair vmapped in one chunk program, with
 the ordinary host loop, so metrics stream to `--out/run/metrics.jsonl` per chunk, checkpoints are written as
 usual and a stopped sweep resumes (`python -m mnse_jax.train resume=<out>/run`). Extra `key=value` arguments after
 `--` go to the TrainConfig. Writes `summary.json` under --out (also after a stopped run, from what finished, with
-`--summarize-only`): command, date, device, config, and per coefficient the final evaluation return and
-next-state entropy per seed (with rliable-style aggregates) and the mean evaluation curve.
+`--summarize-only`): provenance (command, date, device, versions, commit), config, and per coefficient the final
+evaluation return and next-state entropy per seed (with rliable-style aggregates) and the mean evaluation curve.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import platform
-import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -28,6 +26,8 @@ import numpy as np
 from mnse_jax.cli import parse_args
 from mnse_jax.config import TrainConfig
 from mnse_jax.metrics import read_metrics
+from mnse_jax.provenance import provenance
+from mnse_jax.run import load_config, run
 from mnse_jax.stats import summarize
 
 COEFS = (5e-3, 1.5e-2, 5e-2, 1.5e-1, 5e-1)
@@ -54,7 +54,9 @@ def per_coef(values: Any, config: TrainConfig) -> np.ndarray:
     return np.asarray(values, dtype=float).reshape(len(config.bonus_coefs or ()), config.seeds)
 
 
-def summary_of(config: TrainConfig, records: list[dict[str, Any]], wall_s: float | None) -> dict:
+def summary_of(
+    config: TrainConfig, records: list[dict[str, Any]], wall_s: float | None, command: list[str] | None = None
+) -> dict:
     """JSON-ready record of the sweep from its metrics records: final values per seed, mean curves per coefficient."""
     evals = [r for r in records if "eval/episode_return" in r]
     if not evals:
@@ -72,13 +74,8 @@ def summary_of(config: TrainConfig, records: list[dict[str, Any]], wall_s: float
             "final_bonus_mean": per_coef(last["bonus_mean"], config)[i].tolist() if "bonus_mean" in last else None,
             "eval_return_curve": returns[:, i].mean(axis=1).tolist(),
         }
-    import jax
-
     return {
-        "command": " ".join(sys.argv),
-        "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
-        "device": str(jax.devices()[0].device_kind),
-        "versions": {"jax": jax.__version__, "python": platform.python_version()},
+        "provenance": provenance(command),
         "wall_s": wall_s,
         "finished": last.get("env_steps") == config.total_env_steps,
         "env_steps": [int(r["env_steps"]) for r in evals],
@@ -100,8 +97,6 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("overrides", nargs="*", help="extra key=value TrainConfig overrides")
     args = parser.parse_args(argv)
-    from mnse_jax.run import load_config, run
-
     run_dir = args.out / RUN
     wall_s = None
     if args.summarize_only:
@@ -117,7 +112,8 @@ def main(argv: list[str] | None = None) -> dict:
         start = time.perf_counter()
         run(config, run_dir=run_dir)
         wall_s = time.perf_counter() - start
-    summary = summary_of(config, read_metrics(run_dir / "metrics.jsonl"), wall_s)
+    command = None if argv is None else ["python", "-m", "experiments.bonus_sweep", *argv]
+    summary = summary_of(config, read_metrics(run_dir / "metrics.jsonl"), wall_s, command)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "summary.json").write_text(json.dumps(summary, indent=2))
     for coef, result in summary["results"].items():

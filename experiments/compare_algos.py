@@ -1,13 +1,13 @@
 """Several algorithms on one environment, each with K vmapped seeds, in one process; JSON for the record.
 
-    python experiments/compare_algos.py --out results/ant_eap0.4 --env ant --actuator saturation --eap 0.4 \
+    python -m experiments.compare_algos --out results/ant_eap0.4 --env ant --actuator saturation --eap 0.4 \
         --algos sac,mnse --seeds 3 --steps 1000000
 
 `--eap 1.0,0.4` runs every algorithm at each value (names `<algo>_eap<eap>` then). Writes `summary.json` under
---out (command, date, device, versions, XLA_FLAGS, config per run, wall time, median env steps/s, final evaluation
-return / next-state entropy per seed with rliable-style aggregates, and the evaluation curves per seed, so the JSON
-alone is enough to plot), and the run directories (metrics.jsonl streamed as chunks finish) under --runs-dir
-(default: --out). Extra `key=value` arguments after
+--out (provenance: command, date, device, versions, commit, XLA_FLAGS; config per run, wall time, median env
+steps/s, final evaluation return / next-state entropy per seed with rliable-style aggregates, and the evaluation
+curves per seed, so the JSON alone is enough to plot), and the run directories (metrics.jsonl streamed as chunks
+finish) under --runs-dir (default: --out). Extra `key=value` arguments after
 `--` go to every run's TrainConfig (e.g. `-- learning_starts=5000`).
 """
 
@@ -15,32 +15,22 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import shutil
-import sys
 import time
 from pathlib import Path
 
-import jax
 import numpy as np
 
 from mnse_jax.cli import parse_args
 from mnse_jax.metrics import read_metrics
+from mnse_jax.provenance import provenance
 from mnse_jax.run import run
 from mnse_jax.stats import summarize
 
 
 def header() -> dict:
     """What every result JSON records about how and where it was made."""
-    return {
-        "command": " ".join(sys.argv),
-        "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
-        "device": str(jax.devices()[0].device_kind),
-        "versions": {"jax": jax.__version__, "python": platform.python_version()},
-        "xla_flags": os.environ.get("XLA_FLAGS"),
-        "runs": {},
-    }
+    return {"provenance": provenance(), "runs": {}}
 
 
 def train_and_summarize(args: list[str], run_dir: Path) -> dict:

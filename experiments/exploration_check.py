@@ -1,27 +1,26 @@
-"""Reward per step and episode length of fixed exploration policies behind an actuator (docs/results.md, issue 3).
+"""Reward per step and episode length of fixed exploration policies behind an actuator (docs/results.md).
 
-    python experiments/exploration_check.py --out results/ant_exploration_check            # CPU, ~3 minutes
+    python -m experiments.exploration_check --out results/ant_exploration_check            # CPU, ~3 minutes
 
 For each eap in --eaps and each policy (zero action; uniform u in [-1, 1], as during learning starts; 0.3 x
 uniform), it steps --envs environments of `mnse_jax.envs.make(env, actuator=..., eap=..., auto_reset=False)` for
 --steps steps and reports the mean episode length (capped at --steps) and the mean reward per lived step. This is
 what shows that uniform exploration behind saturation at eap 0.4 ends ant episodes early at a negative reward.
-Writes `exploration_check.json` (command, date, device, jax version, git commit) and prints one line per case.
+Writes `exploration_check.json` (with its provenance: command, date, device, versions, commit) and prints one line
+per case.
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import subprocess
-import sys
-import time
 from pathlib import Path
 
 import jax
 import jax.numpy as jnp
 
 from mnse_jax.envs import make
+from mnse_jax.provenance import provenance
 
 POLICIES = {"zero": 0.0, "uniform": 1.0, "small": 0.3}  # scale of a uniform action in [-1, 1]
 
@@ -64,15 +63,7 @@ def main() -> None:
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
-    commit = subprocess.run(["git", "rev-parse", "HEAD"], capture_output=True, text=True).stdout.strip() or None
-    summary = {
-        "command": " ".join(["python", *sys.argv]),
-        "date": time.strftime("%Y-%m-%d %H:%M:%S %Z"),
-        "device": str(jax.devices()[0].device_kind),
-        "jax": jax.__version__,
-        "git_commit": commit,
-        "cases": {},
-    }
+    summary = {"provenance": provenance(), "cases": {}}
     for eap in (float(e) for e in args.eaps.split(",")):
         for name, scale in POLICIES.items():
             result = check(args.env, args.actuator, eap, scale, args.envs, args.steps, args.seed)

@@ -1,12 +1,13 @@
 """Figures from committed result folders (runs on the CPU, so the GPU host needs no matplotlib).
 
-    python experiments/plot_results.py results/ant_sac_vs_brax      # ours vs Brax SAC learning curves
-    python experiments/plot_results.py results/<compare_algos folder> # one curve per algorithm
-    python experiments/plot_results.py results/<bonus_sweep folder>   # one curve per bonus coefficient
+    python -m experiments.plot_results results/ant_sac_vs_brax       # ours vs Brax SAC learning curves
+    python -m experiments.plot_results results/<compare_algos folder> # one curve per algorithm
+    python -m experiments.plot_results results/<bonus_sweep folder>   # one curve per bonus coefficient
 
-A folder with `brax_metrics.jsonl` is an `ant_sac_vs_brax.py` result; one whose `summary.json` lists `coefs` is a
-`bonus_sweep.py` result (its `metrics.jsonl` holds coefficient-major runs); otherwise every `<algo>/metrics.jsonl`
-(from `compare_algos.py`) becomes one curve. Writes `learning_curves.png` into the folder.
+A folder with `brax_metrics.jsonl` is a `benchmarks.sac_vs_brax` result; one whose `summary.json` lists `coefs` is
+an `experiments.bonus_sweep` result (its `metrics.jsonl` holds coefficient-major runs); otherwise every
+`<algo>/metrics.jsonl` (from `experiments.compare_algos`) becomes one curve. Writes `learning_curves.png` into the
+folder.
 """
 
 from __future__ import annotations

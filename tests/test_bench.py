@@ -1,28 +1,15 @@
-"""The throughput benchmark script: its bookkeeping (ratios, targets, budget, timing) on hand-made numbers,
-and its CPU-sized variant end to end (no timing assertions)."""
+"""The throughput benchmark (benchmarks.throughput): its bookkeeping (ratios, targets, budget, timing) on hand-made
+numbers, and its CPU-sized variant end to end (no timing assertions)."""
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
 import time
-from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "bench_throughput.py"
-
-
-def load_bench():
-    spec = importlib.util.spec_from_file_location("bench_throughput", SCRIPT)
-    module = importlib.util.module_from_spec(spec)
-    sys.modules["bench_throughput"] = module
-    spec.loader.exec_module(module)
-    return module
-
-
-bench_lib = load_bench()
+from benchmarks import profile_summary
+from benchmarks.throughput import cli, harness, report, settings
 
 
 def test_summarize_ratios_and_targets_from_hand_numbers():
@@ -48,7 +35,7 @@ def test_summarize_ratios_and_targets_from_hand_numbers():
             "mnse/sampled128": {"ms_per_update": 0.3},  # no isolated 1-seed MNSE case
         },
     }
-    s = bench_lib.summarize(sections)
+    s = report.summarize(sections)
     assert s["sampled_minus_isolated_ms"] == {"sac/sampled128": pytest.approx(0.02), "mnse/sampled128": None}
     assert s["ours_over_brax"]["sac/128/0.25"] == pytest.approx(3.0)
     assert s["ours_over_brax"]["mnse/128/0.25"] == pytest.approx(2.5)
@@ -62,7 +49,7 @@ def test_summarize_ratios_and_targets_from_hand_numbers():
     assert t["mnse_time_over_sac<=1.15 (max over settings)"]["met"] is False  # 1.2 at 128 envs
     assert t["seeds16_speedup>=5 (min over algos)"] == {"value": pytest.approx(4.0), "met": False}
     assert t["sac_startup_to_first_eval_s<30"] == {"value": 31.5, "met": False}
-    empty = bench_lib.summarize({})
+    empty = report.summarize({})
     assert all(v == {"value": None, "met": None} for v in empty["targets"].values())
 
 
@@ -82,7 +69,7 @@ def test_summarize_train_variants_against_base_and_brax():
         "sac+unroll4/1024/1": sps(4_000.0),
         "mnse+unroll4/1024/1": {"skipped": "budget"},
     }
-    s = bench_lib.summarize({"train": {**base, **variants}})
+    s = report.summarize({"train": {**base, **variants}})
     speedup = s["variant_speedup"]
     assert speedup.keys() == variants.keys()
     assert speedup["sac+unroll4/128/0.25"] == pytest.approx(36_000 / 30_000)
@@ -95,7 +82,7 @@ def test_summarize_train_variants_against_base_and_brax():
     assert brax["sac+unroll4/1024/1"] == pytest.approx(4.0)
     assert brax["mnse+unroll4/1024/1"] is None
     # The base ratios and the targets are those of the base programs alone: the variants change neither.
-    alone = bench_lib.summarize({"train": base})
+    alone = report.summarize({"train": base})
     for key, value in alone["ours_over_brax"].items():
         assert brax[key] == value, key
     assert s["mnse_time_over_sac"] == alone["mnse_time_over_sac"]
@@ -104,40 +91,40 @@ def test_summarize_train_variants_against_base_and_brax():
 
 
 def test_set_overrides_parse_literals_and_reach_the_config():
-    args = bench_lib.parse(["--quick", "--set", "update_unroll=4", "--set", "activation=tanh"])
-    assert bench_lib.overrides(args) == {"update_unroll": 4, "activation": "tanh"}
-    assert bench_lib.overrides(bench_lib.parse(["--quick"])) == {}
-    more = bench_lib.overrides(bench_lib.parse(["--set", "normalize_obs=False", "--set", "gamma=0.9"]))
+    args = settings.parse(["--quick", "--set", "update_unroll=4", "--set", "activation=tanh"])
+    assert settings.overrides(args) == {"update_unroll": 4, "activation": "tanh"}
+    assert settings.overrides(settings.parse(["--quick"])) == {}
+    more = settings.overrides(settings.parse(["--set", "normalize_obs=False", "--set", "gamma=0.9"]))
     assert more == {"normalize_obs": False, "gamma": 0.9}
-    config = bench_lib.base_config(args, "pointmass")
+    config = settings.base_config(args, "pointmass")
     assert config.update_unroll == 4 and config.activation == "tanh"
     with pytest.raises(ValueError, match="foo"):
-        bench_lib.overrides(bench_lib.parse(["--set", "update_unroll=2", "--set", "foo"]))
+        settings.overrides(settings.parse(["--set", "update_unroll=2", "--set", "foo"]))
     for bad in ("not_a_key=1", "=4"):  # unknown and empty keys fail before any case runs
         with pytest.raises(ValueError, match="TrainConfig field"):
-            bench_lib.overrides(bench_lib.parse(["--set", bad]))
+            settings.overrides(settings.parse(["--set", bad]))
 
 
 def test_timed_runs_warmup_then_repeats_and_threads_the_carry():
     calls = []
-    carry, times = bench_lib.timed(lambda c: calls.append(c) or c + 1, 0, repeats=3, warmup=2)
+    carry, times = harness.timed(lambda c: calls.append(c) or c + 1, 0, repeats=3, warmup=2)
     assert calls == [0, 1, 2, 3, 4] and carry == 5
     assert len(times) == 3 and all(t >= 0 for t in times)
 
 
 def test_parse_quick_defaults_flags_win_and_bad_sections_raise():
-    quick = bench_lib.parse(["--quick"])
-    assert quick.train_env == "pointmass" and quick.hidden == bench_lib.QUICK["hidden"]
-    full = bench_lib.parse(["--repeats", "7", "--ratios", "1.0"])
+    quick = settings.parse(["--quick"])
+    assert quick.train_env == "pointmass" and quick.hidden == settings.QUICK["hidden"]
+    full = settings.parse(["--repeats", "7", "--ratios", "1.0"])
     assert full.repeats == 7 and full.ratios == "1.0" and full.train_env == "ant"
     assert full.buffer_size == 1_000_000 and full.batch_size == 256 and full.budget_s == 480.0
     with pytest.raises(ValueError, match="--sections"):
-        bench_lib.parse(["--sections", "physics,warp"])
+        settings.parse(["--sections", "physics,warp"])
 
 
 def test_run_cases_records_errors_and_skips_what_no_longer_fits(tmp_path):
-    args = bench_lib.parse(["--quick", "--budget-s", "0.3"])
-    bench = bench_lib.Bench(args, tmp_path / "b.json", {"meta": {}, "sections": {}})
+    args = settings.parse(["--quick", "--budget-s", "0.3"])
+    bench = harness.Bench(args, tmp_path / "b.json", {"meta": {}, "sections": {}})
 
     def slow():
         time.sleep(0.2)
@@ -147,7 +134,7 @@ def test_run_cases_records_errors_and_skips_what_no_longer_fits(tmp_path):
         raise RuntimeError("no such env")
 
     cases = [("b", broken), ("a", slow), ("c", slow), ("d", slow)]
-    bench_lib.run_cases(bench, "physics", cases)
+    harness.run_cases(bench, "physics", cases)
     got = json.loads((tmp_path / "b.json").read_text())["sections"]["physics"]
     assert got["a"]["env_steps_per_s"] == 1.0 and got["a"]["case_wall_s"] >= 0.2
     assert "RuntimeError: no such env" in got["b"]["error"]
@@ -160,13 +147,15 @@ def test_quick_benchmark_writes_every_section(tmp_path, capsys):
     """The CPU variant end to end: pointmass, SAC, no Brax, no MJX; keys only, never timings."""
     out = tmp_path / "bench"
     argv = ["--quick", "--skip-brax", "--algos", "sac", "--physics-num-envs", "16", "--seeds", "1"]
-    results = bench_lib.main([*argv, "--update-seeds", "2", "--out", str(out)])
-    written = json.loads((out / bench_lib.JSON_NAME).read_text())
-    assert written["sections"].keys() == set(bench_lib.SECTIONS)
+    results = cli.main([*argv, "--update-seeds", "2", "--out", str(out)])
+    written = json.loads((out / settings.JSON_NAME).read_text())
+    assert written["sections"].keys() == set(settings.SECTIONS)
     assert written["summary"] == json.loads(json.dumps(results["summary"]))
-    meta = written["meta"]
-    assert {"command", "date", "device", "versions", "git", "section_s", "elapsed_s"} <= meta.keys()
-    assert meta["section_s"].keys() == set(bench_lib.SECTIONS) and meta["versions"]["jax"]
+    meta, prov = written["meta"], written["provenance"]
+    assert {"command", "date", "device", "versions", "commit", "dirty", "xla_flags"} == prov.keys()
+    assert prov["command"].startswith("python -m benchmarks.throughput --quick") and prov["versions"]["jax"]
+    assert {"device_count", "args", "section_s", "elapsed_s"} <= meta.keys()
+    assert meta["section_s"].keys() == set(settings.SECTIONS)
     s = written["sections"]
     assert s["physics"]["pointmass/16"]["env_steps_per_s"] > 0
     update = s["update"]["sac/seeds2"]
@@ -195,7 +184,7 @@ def test_quick_benchmark_writes_every_section(tmp_path, capsys):
     assert comp["compile_s_by_program"].keys() == {"init", "prefill", "chunk", "evaluate"}
     assert comp["to_first_eval_s"] >= comp["startup_s"] > 0
     assert "device_memory" in comp  # None on CPU
-    assert set(written["summary"]["targets"]) == set(bench_lib.summarize({})["targets"])
+    assert set(written["summary"]["targets"]) == set(report.summarize({})["targets"])
     table = capsys.readouterr().out
     assert "env steps/s" in table and "sac/8/0.25" in table and "targets:" in table
 
@@ -205,7 +194,7 @@ def test_quick_compile_section_follows_the_parallel_compile_path(tmp_path):
     """With parallel_compile on (the GPU default), the compile case compiles all four up front, as `run` does."""
     out = tmp_path / "bench"
     argv = ["--quick", "--skip-brax", "--algos", "sac", "--sections", "compile", "--set", "parallel_compile=True"]
-    written = bench_lib.main([*argv, "--out", str(out)])
+    written = cli.main([*argv, "--out", str(out)])
     comp = written["sections"]["compile"]["sac/pointmass"]
     assert comp["parallel_compile"] is True
     assert list(comp["compile_s_by_program"]) == ["all four, concurrently"]
@@ -220,8 +209,6 @@ def test_quick_compile_section_follows_the_parallel_compile_path(tmp_path):
 
 
 def test_profile_summary_counts_per_unit_from_hand_events():
-    import profile_summary
-
     lines = {"gpu / stream": [("gemm", 3000.0), ("fusion", 1000.0), ("gemm", 1000.0), ("fusion", 1000.0)], "x": []}
     got = profile_summary.summarize_lines(lines, units=2, top=1)
     assert got.keys() == {"gpu / stream"}  # empty lines are left out
@@ -237,7 +224,7 @@ def test_profile_summary_counts_per_unit_from_hand_events():
 def test_quick_update_section_with_profile_traces_each_case(tmp_path):
     """`--profile` traces one more call per case; on the CPU the XLA threads of the host plane are summarized."""
     argv = ["--quick", "--skip-brax", "--algos", "sac", "--sections", "update", "--update-variants", "", "--profile"]
-    written = bench_lib.main([*argv, "--out", str(tmp_path)])
+    written = cli.main([*argv, "--out", str(tmp_path)])
     for name in ("sac/seeds1", "sac/sampled8"):
         profile = written["sections"]["update"][name]["profile"]
         assert profile["units_per_call"] == written["sections"]["update"][name]["updates_per_call"]

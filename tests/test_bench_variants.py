@@ -1,19 +1,13 @@
-"""experiments/bench_variants.py: the named speed variants and the choice of the fastest, on hand-made numbers."""
+"""benchmarks/throughput/variants.py: the named speed variants and the choice of the fastest, on hand-made numbers."""
 
 from __future__ import annotations
 
 import dataclasses
-import sys
-from pathlib import Path
 
 import pytest
 
+from benchmarks.throughput.variants import VARIANTS, pick, variant
 from mnse_jax.config import TrainConfig
-
-EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
-sys.path.insert(0, str(EXPERIMENTS))
-
-from bench_variants import VARIANTS, pick, variant  # noqa: E402
 
 
 def test_variant_returns_the_table_entry_and_each_is_a_valid_config():

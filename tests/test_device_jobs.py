@@ -1,4 +1,4 @@
-"""experiments/device_jobs.sh: `job NAME SECONDS 'COMMAND'` packs the job's folder (less checkpoints) into $OUT."""
+"""tools/device_jobs.sh: `job NAME SECONDS 'COMMAND'` packs the job's folder (less checkpoints) into $OUT."""
 
 from __future__ import annotations
 
@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pytest
 
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "device_jobs.sh"
+SCRIPT = Path(__file__).resolve().parents[1] / "tools" / "device_jobs.sh"
 JOBS_ROOT = Path("/tmp/jobs")  # where the script puts every job's folder
 
 pytestmark = pytest.mark.skipif(

@@ -1,4 +1,6 @@
-"""The experiment scripts keep working: tiny CPU runs of the comparison script, and the Brax shim."""
+"""The experiment and benchmark scripts keep working: tiny CPU runs of the comparison script, the compile
+measurement and the update cost, and the Brax shim. Scripts run as `python -m experiments.x` / `benchmarks.x`
+from the repository root."""
 
 from __future__ import annotations
 
@@ -14,10 +16,11 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-EXPERIMENTS = Path(__file__).resolve().parents[1] / "experiments"
-sys.path.insert(0, str(EXPERIMENTS))
+from benchmarks import brax_shim, update_cost
+from experiments import exploration_check, plot_results
+from mnse_jax.provenance import PACKAGES
 
-import brax_shim  # noqa: E402
+ROOT = Path(__file__).resolve().parents[1]  # where `python -m experiments.x` finds the packages
 
 # The test session's persistent compilation cache (conftest.py), for the script's subprocess too.
 COMPILE_CACHE = {
@@ -34,7 +37,8 @@ def test_compare_algos_runs_each_eap_into_runs_dir_with_curves(tmp_path):
     proc = subprocess.run(
         [
             sys.executable,
-            str(EXPERIMENTS / "compare_algos.py"),
+            "-m",
+            "experiments.compare_algos",
             "--out",
             str(out),
             "--runs-dir",
@@ -55,11 +59,15 @@ def test_compare_algos_runs_each_eap_into_runs_dir_with_curves(tmp_path):
         text=True,
         timeout=600,
         env={**os.environ, "XLA_FLAGS": xla_flags, **COMPILE_CACHE},
+        cwd=ROOT,
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     summary = json.loads((out / "summary.json").read_text())
-    assert {"command", "date", "device", "versions", "xla_flags"} <= summary.keys()
-    assert summary["xla_flags"] == xla_flags
+    assert summary.keys() == {"provenance", "runs"}
+    prov = summary["provenance"]
+    assert prov.keys() == {"command", "date", "device", "versions", "commit", "dirty", "xla_flags"}
+    assert prov["xla_flags"] == xla_flags and prov["versions"].keys() == {"python", *PACKAGES}
+    assert "-m experiments.compare_algos --out" in prov["command"] and prov["device"]["platform"] == "cpu"
     assert list(summary["runs"]) == ["sac_eap1", "sac_eap0.5"]
     for name, eap in (("sac_eap1", 1.0), ("sac_eap0.5", 0.5)):
         run = summary["runs"][name]
@@ -96,18 +104,17 @@ def test_brax_shim_install_is_idempotent():
 
 def test_compare_algos_rejects_a_repeated_eap(tmp_path):
     proc = subprocess.run(
-        [sys.executable, str(EXPERIMENTS / "compare_algos.py"), "--out", str(tmp_path), "--eap", "1,1.0"],
+        [sys.executable, "-m", "experiments.compare_algos", "--out", str(tmp_path), "--eap", "1,1.0"],
         capture_output=True,
         text=True,
         timeout=120,
+        cwd=ROOT,
     )
     assert proc.returncode == 2 and "repeats a value" in proc.stderr
     assert not (tmp_path / "summary.json").exists()
 
 
 def test_exploration_check_counts_lived_steps_and_ignores_the_actuator_at_zero_action():
-    import exploration_check
-
     zero = [exploration_check.check("pointmass", "saturation", eap, 0.0, 4, 20, 0) for eap in (1.0, 0.4)]
     assert zero[0] == zero[1]  # u = 0 gives y = 0 through saturation at any eap
     assert zero[0]["episode_length"] == 20.0  # pointmass never terminates: every step is lived
@@ -117,8 +124,6 @@ def test_exploration_check_counts_lived_steps_and_ignores_the_actuator_at_zero_a
 
 def test_plot_results_draws_one_curve_per_bonus_coefficient(tmp_path):
     """A bonus_sweep folder: coefficient-major runs are split into one curve per coefficient."""
-    import plot_results
-
     records = [
         {"chunk": 1, "env_steps": 100, "critic_loss": [0.1] * 4},
         {"chunk": 2, "env_steps": 200, "eval/episode_return": [1.0, 2.0, 30.0, 40.0]},
@@ -136,15 +141,16 @@ def test_plot_results_draws_one_curve_per_bonus_coefficient(tmp_path):
 
 
 @pytest.mark.slow
+@pytest.mark.perf  # counts backend compiles and reads the jit's private cache size
 def test_compile_concurrency_script_on_pointmass(tmp_path):
     """The start-up measurement runs: every mode's executables agree bit for bit on the CPU, and with committed
     abstract inputs the jitted functions reuse the ahead-of-time compiles (no second backend compile)."""
     out = tmp_path / "cc.json"
     env = {k: v for k, v in os.environ.items() if not k.startswith("JAX_COMPILATION_CACHE")}
     tiny = ["env=pointmass", "preset=smoke", "num_envs=8", "hidden=[16]", "learning_starts=64", "log_every=64"]
-    cmd = [sys.executable, str(EXPERIMENTS / "compile_concurrency.py"), "--modes", "seq,thread,pipe"]
+    cmd = [sys.executable, "-m", "benchmarks.compile_concurrency", "--modes", "seq,thread,pipe"]
     cmd += ["--commit-abstract", "--reuse-check", "init,prefill,chunk,evaluate", "--json", str(out), "--", *tiny]
-    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600)
+    proc = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=600, cwd=ROOT)
     assert proc.returncode == 0, proc.stderr[-2000:]
     report = json.loads(out.read_text())
     assert set(report["modes"]) == {"seq", "thread", "pipe"}
@@ -152,18 +158,20 @@ def test_compile_concurrency_script_on_pointmass(tmp_path):
     assert {name: r["backend_compiles"] for name, r in report["reuse_check"].items()} == dict.fromkeys(
         ("init", "prefill", "chunk", "evaluate"), 0
     )
-    bad = subprocess.run([*cmd[:2], "--modes", "seq,fast", "--", *tiny], capture_output=True, text=True, env=env)
+    bad = subprocess.run(
+        [*cmd[:3], "--modes", "seq,fast", "--", *tiny], capture_output=True, text=True, env=env, cwd=ROOT
+    )
     assert bad.returncode != 0 and "allowed: seq, thread, pipe" in bad.stderr + bad.stdout
 
 
 def test_update_cost_counts_mnse_above_sac(tmp_path):
     """XLA's cost analysis of the fused update: MNSE's inverse-dynamics model and theta step add FLOPs and bytes
     over SAC (small sizes; the ratio at ant sizes is in docs/performance.md)."""
-    import update_cost
-
     args = ["--obs", "5", "--act", "2", "--batch", "16", "--hidden", "32,32", "--out", str(tmp_path)]
     record = update_cost.main(args)
     sac, mnse = record["algos"]["sac"], record["algos"]["mnse"]
     assert sac["flops_over_base"] == 1.0 and mnse["flops"] > sac["flops"] > 0
     assert mnse["bytes_accessed"] > sac["bytes_accessed"] > 0
-    assert json.loads((tmp_path / "update_cost.json").read_text())["sizes"]["hidden"] == [32, 32]
+    written = json.loads((tmp_path / "update_cost.json").read_text())
+    assert written["sizes"]["hidden"] == [32, 32]
+    assert written["provenance"]["command"] == "python -m benchmarks.update_cost " + " ".join(args)

@@ -5,7 +5,6 @@ one vmapped program, and the CLI end to end for td3, noveld and minred."""
 from __future__ import annotations
 
 import json
-import sys
 from pathlib import Path
 
 import jax
@@ -322,9 +321,7 @@ def test_bonus_coefs_config_grid_and_validation():
 @pytest.mark.slow
 def test_bonus_sweep_vmapped_coefficients_equal_separate_runs(tmp_path):
     """Run 1 of a two-coefficient sweep is the separate run with that coefficient; the summary says so."""
-    sys.path.insert(0, str(ROOT / "experiments"))
-    import bonus_sweep
-
+    from experiments import bonus_sweep
     from mnse_jax.cli import parse_args
     from mnse_jax.metrics import read_metrics
     from mnse_jax.run import run

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # Measurement jobs inside one device call (the GPU host keeps nothing and returns at most 8 files from $OUT).
 #
-#   source experiments/device_jobs.sh
+#   source tools/device_jobs.sh
 #   job NAME SECONDS 'COMMAND'        # COMMAND runs under bash with $JOB set to its own folder
 #   job a 500 'python ... --out $JOB' & job b 500 '...' & wait     # concurrent jobs (share the GPU)
 #

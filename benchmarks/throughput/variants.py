@@ -1,4 +1,4 @@
-"""Named speed variants of our training program, measured against each other by `bench_throughput.py` (issue 6).
+"""Named speed variants of our training program, measured against each other by the throughput benchmark.
 
 A variant is a set of TrainConfig overrides (the same math, other loop structure) plus XLA compiler options passed
 to `Lowered.compile(compiler_options=...)`, so every variant runs in the same process, on the same device, as the

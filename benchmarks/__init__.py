@@ -1,0 +1,1 @@
+"""Speed measurements of mnse_jax: throughput, compilation, start-up, update cost (see benchmarks/README.md)."""

@@ -1,0 +1,1 @@
+"""The paper's experiments: training comparisons, sweeps, checks and their figures (see experiments/README.md)."""
