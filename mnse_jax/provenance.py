@@ -51,10 +51,13 @@ def git_state(root: Path = ROOT) -> dict[str, Any]:
 
     Both are None where `root` is not in a git checkout (or git is not installed).
     """
-    try:
-        git = lambda *cmd: subprocess.run(
+
+    def git(*cmd: str) -> str:
+        return subprocess.run(
             ["git", "-C", str(root), *cmd], capture_output=True, text=True, check=True, timeout=30
         ).stdout
+
+    try:
         commit = git("rev-parse", "HEAD").strip()
         dirty = bool(git("status", "--porcelain").strip())
     except (OSError, subprocess.SubprocessError):
