@@ -171,7 +171,7 @@ def test_bad_input_raises() -> None:
 
 
 def test_segment_lookups_equal_indexing_and_their_gradients_have_no_scatter() -> None:
-    """The masked-sum lookup equals table[d, idx]; the theta gradients lower without a scatter (attempt 11)."""
+    """The masked-sum lookup equals table[d, idx]; the theta gradients lower without a scatter."""
     theta = _theta(4)
     idx = jax.random.randint(jax.random.PRNGKey(0), (64, ACT_DIM), 0, N)
     table = am.log_slopes(theta)
@@ -185,3 +185,66 @@ def test_segment_lookups_equal_indexing_and_their_gradients_have_no_scatter() ->
     ):
         hlo = jax.jit(jax.grad(fn)).lower(theta).as_text()
         assert "scatter" not in hlo and "gather" not in hlo
+
+
+# ------------------------------------------------------------------------------------------- slope floor
+FLOOR = 0.1
+
+
+@pytest.mark.parametrize("scale", [1.0, 30.0, 1e4])
+def test_slope_floor_holds_and_map_stays_a_bijection_for_any_theta(scale: float) -> None:
+    """k = k_min + (1 - k_min) N softmax(theta): every k >= k_min, mean k = 1, f(+-1) = +-1, exact inverse."""
+    theta = _theta(12, scale)  # scale 1e4: softmax is one-hot, every other slope sits on the floor
+    k = np.asarray(am.slopes(theta, FLOOR), np.float64)
+    th = np.asarray(theta, np.float64)
+    sm = np.exp(th - th.max(-1, keepdims=True))
+    np.testing.assert_allclose(k, FLOOR + (1 - FLOOR) * N * sm / sm.sum(-1, keepdims=True), rtol=1e-5)
+    assert k.min() >= FLOOR * (1 - 1e-6)
+    np.testing.assert_allclose(k.mean(-1), 1.0, rtol=1e-5)
+    np.testing.assert_allclose(am.log_slopes(theta, FLOOR), np.log(k), atol=1e-5)
+    ends = jnp.array([[-1.0] * ACT_DIM, [1.0] * ACT_DIM])
+    np.testing.assert_array_equal(am.forward(theta, ends, FLOOR), ends)
+    x = jax.random.uniform(jax.random.PRNGKey(1), (4096, ACT_DIM), minval=-1.0, maxval=1.0)
+    fwd, inv = jax.jit(am.forward, static_argnums=2), jax.jit(am.inverse, static_argnums=2)
+    np.testing.assert_allclose(inv(theta, fwd(theta, x, FLOOR), FLOOR), x, atol=1e-5)  # error <= eps / k_min
+    np.testing.assert_allclose(fwd(theta, inv(theta, x, FLOOR), FLOOR), x, atol=1e-5)
+    grid = jnp.broadcast_to(jnp.linspace(-1.0, 1.0, 2001)[:, None], (2001, ACT_DIM))
+    assert np.all(np.diff(np.asarray(fwd(theta, grid, FLOOR)), axis=0) > 0)
+
+
+def test_slope_floor_log_det_matches_autodiff_and_density() -> None:
+    """log |da/de| with the floor equals jacfwd of forward, and Eq. 8's density integrates the CDF's slope."""
+    theta = _theta(13, 3.0)
+    rng = np.random.default_rng(14)
+    seg = rng.integers(0, N, size=(64, ACT_DIM))
+    e = jnp.asarray(-1.0 + 2.0 * (seg + rng.uniform(0.1, 0.9, size=seg.shape)) / N, jnp.float32)
+    jac = jax.vmap(jax.jacfwd(lambda x: am.forward(theta, x, FLOOR)))(e)  # (64, A, A)
+    diag = jnp.diagonal(jac, axis1=-2, axis2=-1)
+    np.testing.assert_allclose(am.log_det_jacobian(theta, e, FLOOR), jnp.sum(jnp.log(diag), -1), atol=1e-4)
+    a = am.forward(theta, e, FLOOR)
+    np.testing.assert_allclose(
+        am.inverse_log_det_jacobian(theta, a, FLOOR), -am.log_det_jacobian(theta, e, FLOOR), atol=1e-5
+    )
+    h = 1e-3
+    cdf = lambda x: (am.inverse(theta, x, FLOOR) + 1.0) / 2.0
+    dens = (cdf(a + h) - cdf(a - h)) / (2 * h)  # density of a for uniform e on [-1, 1]^A, per dimension
+    logp = am.log_prob_env_action(theta, jnp.full((64,), ACT_DIM * np.log(0.5)), e, FLOOR)
+    np.testing.assert_allclose(logp, jnp.sum(jnp.log(dens), -1), atol=3e-2)
+    # The theta-gradient through the floor matches central differences.
+    fn = lambda th: jnp.sum(am.forward(th, e, FLOOR) ** 3)
+    g = jax.grad(fn)(theta)
+    eps = 1e-2  # f is smooth in theta at fixed e; float32 rounding dominates below this
+    fd = (fn(theta.at[1, 5].add(eps)) - fn(theta.at[1, 5].add(-eps))) / (2 * eps)
+    np.testing.assert_allclose(g[1, 5], fd, rtol=2e-2, atol=2e-3)
+
+
+def test_slope_floor_zero_is_the_paper_map_and_bad_floor_raises() -> None:
+    theta = _theta(15)
+    e = jax.random.uniform(jax.random.PRNGKey(2), (8, ACT_DIM), minval=-1.0, maxval=1.0)
+    np.testing.assert_array_equal(am.forward(theta, e, 0.0), am.forward(theta, e))
+    m = am.PiecewiseLinearMap(theta, slope_floor=FLOOR)
+    np.testing.assert_allclose(m.forward(e), am.forward(theta, e, FLOOR))
+    np.testing.assert_allclose(m.slopes().min(), am.slopes(theta, FLOOR).min())
+    for bad in (-0.1, 1.0, 2.0):
+        with pytest.raises(ValueError, match="slope_floor"):
+            am.slopes(theta, bad)
