@@ -38,8 +38,9 @@ class TrainConfig:
     episode_length: int = _f(1000, "time limit in environment steps (a truncation, not a termination)")
     solver_iterations: int | None = _f(None, "MuJoCo solver iterations; null keeps Brax's per-env setting")
     ls_iterations: int | None = _f(None, "MuJoCo line-search iterations; null keeps Brax's per-env setting")
+    ctrl_cost_on: str = _f("y", "control cost charged on y (actuator output, the env's own) or u (policy action)")
     # --- run
-    algo: str = _f("sac", "algorithm: sac, mnse, td3, noveld, minred, ppo")
+    algo: str = _f("mnse", "algorithm: mnse (default), sac, td3, noveld, minred, ppo")
     preset: str = _f(
         "fast",
         "hyper-parameter preset applied before the other keys: fast, paper, smoke, td3_paper, ppo_paper, ppo_mjx",
@@ -87,7 +88,10 @@ class TrainConfig:
     theta_lr: float = _f(3e-4, "learning rate of the action-map parameters theta (Adam)")
     inverse_lr: float = _f(3e-4, "learning rate of the inverse dynamics model (Adam)")
     inverse_hidden: tuple[int, ...] = _f((256, 256), "hidden layer widths of the inverse dynamics model")
-    theta_estimator: str = _f("paper", "theta gradient: paper (Eq. 13) or score (full score of pi(a|s))")
+    theta_estimator: str = _f(
+        "paper", "theta gradient: model (pathwise through a learned forward model), paper (Eq. 13) or score"
+    )
+    mnse_slope_floor: float = _f(0.1, "k_min of the action map's slopes (mean slope 1), in [0, 1); 0 = paper's map")
     theta_baseline: str = _f("none", "variance reduction of the theta gradient: none or mean (batch baseline)")
     gap_reward: bool = _f(False, "Eq. 9 reading: add alpha * log p_inv(e|s,s') to the reward")
     # --- TD3 / NovelD / MinRed (algo=td3, noveld, minred; docs/baselines.md)
@@ -231,7 +235,10 @@ def validate(c: TrainConfig) -> None:
     _allowed("algo", c.algo, ALGOS)
     _allowed("backend", c.backend, BACKENDS)
     _allowed("activation", c.activation, ACTIVATIONS)
-    _allowed("theta_estimator", c.theta_estimator, ("paper", "score"))
+    _allowed("theta_estimator", c.theta_estimator, ("model", "paper", "score"))
+    _allowed("ctrl_cost_on", c.ctrl_cost_on, ("y", "u"))
+    if not 0.0 <= c.mnse_slope_floor < 1.0:
+        raise ConfigError(f"mnse_slope_floor={c.mnse_slope_floor!r} is out of range; allowed: 0 <= value < 1")
     _allowed("theta_baseline", c.theta_baseline, ("none", "mean"))
     if c.preset not in PRESETS:
         _allowed("preset", c.preset, tuple(PRESETS))
