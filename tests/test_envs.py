@@ -346,7 +346,14 @@ def test_train_and_eval_envs_share_one_trace_of_the_physics(monkeypatch):
     monkeypatch.setattr(PointMass, "reset", counted_reset)
     monkeypatch.setattr(PointMass, "step", counted_step)
     config = TrainConfig.from_preset(
-        "smoke", env="pointmass", num_envs=4, hidden=(16, 16), learning_starts=64, log_every=64, total_steps=128
+        "smoke",
+        algo="sac",
+        env="pointmass",
+        num_envs=4,
+        hidden=(16, 16),
+        learning_starts=64,
+        log_every=64,
+        total_steps=128,
     )
     trainer = make_trainer(config)
     assert traced(trainer.env) is traced(trainer.eval_env)

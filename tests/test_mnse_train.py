@@ -122,3 +122,11 @@ def test_cli_runs_mnse_on_a_tiny_environment(tmp_path):
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "final eval return" in proc.stdout
     assert "gap_term" in (tmp_path / "r" / "metrics.jsonl").read_text()
+
+
+def test_env_ant_eap_alone_trains_mnse():
+    """`python -m mnse_jax.train env=ant eap=0.4` trains MNSE, with the control cost where the env charges it."""
+    from mnse_jax.cli import parse_args
+
+    config = parse_args(["env=ant", "eap=0.4"])
+    assert config.algo == "mnse" and config.ctrl_cost_on == "y" and config.mnse_slope_floor == 0.1

@@ -18,6 +18,7 @@ from mnse_jax.run import run
 
 TIMING_KEYS = {"env_steps_per_s", "time_s"}
 TINY = dict(
+    algo="sac",
     env="pointmass",
     num_envs=8,
     hidden=(32, 32),

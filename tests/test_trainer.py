@@ -14,7 +14,9 @@ from mnse_jax.config import TrainConfig
 from mnse_jax.programs import commit
 from mnse_jax.trainer import make_trainer
 
-TINY = dict(env="pointmass", num_envs=8, hidden=(32, 32), total_steps=2_400, learning_starts=400, log_every=400)
+TINY = dict(
+    algo="sac", env="pointmass", num_envs=8, hidden=(32, 32), total_steps=2_400, learning_starts=400, log_every=400
+)
 
 
 def tiny(**kw) -> TrainConfig:

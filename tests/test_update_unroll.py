@@ -11,6 +11,7 @@ from mnse_jax.trainer import make_trainer
 
 # 8 envs x 0.5 updates per step = 4 updates per vector step: not a multiple of 3, so unroll=3 leaves a remainder.
 TINY = dict(
+    algo="sac",
     env="pointmass",
     num_envs=8,
     updates_per_step=0.5,
