@@ -14,6 +14,7 @@ import jax
 from brax.envs.base import Env
 
 from mnse_jax.envs.actuators import ACTUATORS, ActuatorWrapper, check_eap
+from mnse_jax.envs.ctrl_cost import check_ctrl_cost_on, place_ctrl_cost
 from mnse_jax.envs.onestep import OneStep
 from mnse_jax.envs.pointmass import PointMass
 from mnse_jax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, TracedOnce
@@ -59,6 +60,7 @@ def make(
     auto_reset: bool = True,
     fresh_reset: bool | None = None,
     base: Env | None = None,
+    ctrl_cost_on: str = "y",
 ) -> Env:
     """Return AutoReset(Episode(Actuator(TracedOnce(base)))) for env ``name`` (no AutoReset if ``auto_reset=False``).
 
@@ -68,7 +70,8 @@ def make(
     re-samples the initial state on auto-reset instead of replaying the cached first one. ``base``: the
     ``TracedOnce`` layer of another stack (``traced(other)``) to build on, so both share one trace of the physics;
     it fixes the physics, so ``backend`` and the solver settings must then be left at their defaults
-    (``make_pair`` builds such a pair).
+    (``make_pair`` builds such a pair). ``ctrl_cost_on``: "y" (the env's control cost on the actuator output) or
+    "u" (the same cost on the policy action; ``envs.ctrl_cost``).
     """
     if not isinstance(name, str) or name not in ENV_NAMES:
         raise ValueError(f"env name={name!r} is not one of {ENV_NAMES}")
@@ -77,6 +80,7 @@ def make(
     if not isinstance(actuator, str) or actuator not in ACTUATORS:
         raise ValueError(f"actuator={actuator!r} is not one of {('default', *ACTUATORS)}")
     check_eap(eap)
+    check_ctrl_cost_on(ctrl_cost_on)
     if isinstance(eap, bool) or not isinstance(eap, numbers.Real):
         raise ValueError(f"eap={eap!r} must be a Python number in (0, 1]")
     _check_positive_int("episode_length", episode_length, allow_none=False)
@@ -98,7 +102,7 @@ def make(
             f"backend={backend!r}, solver_iterations={solver_iterations!r}, ls_iterations={ls_iterations!r} with "
             "base=...: the base env fixes the physics; leave them at their defaults"
         )
-    env = ActuatorWrapper(base, actuator, float(eap))
+    env = place_ctrl_cost(ActuatorWrapper(base, actuator, float(eap)), name, base.env, ctrl_cost_on)
     env = EpisodeWrapper(env, episode_length, action_repeat=1)
     if auto_reset:
         env = AutoResetWrapper(env, fresh_reset=fresh_reset)
