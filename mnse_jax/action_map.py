@@ -147,9 +147,7 @@ def inverse_log_det_jacobian(theta: jax.Array, a: jax.Array, slope_floor: float 
     return -jnp.sum(_gather(log_slopes(theta, slope_floor), i), axis=-1)
 
 
-def log_prob_env_action(
-    theta: jax.Array, log_pi_inner: jax.Array, e: jax.Array, slope_floor: float = 0.0
-) -> jax.Array:
+def log_prob_env_action(theta: jax.Array, log_pi_inner: jax.Array, e: jax.Array, slope_floor: float = 0.0) -> jax.Array:
     """Eq. 8: log pi(a|s) = log pi_i(e|s) - log |da/de|, with a = f_theta(e). (...,)."""
     return log_pi_inner - log_det_jacobian(theta, e, slope_floor)
 

@@ -4,7 +4,9 @@ inverse dynamics model p_inv(e | s, s') fit by maximum likelihood.
 Each update step, on one minibatch (Algorithm 1, lines 8-10):
 1. re-invert the stored environment actions with the current map, e_t = f^{-1}(a_t; theta), and take one
    maximum-likelihood step of p_inv on (s_t, s_t+1, e_t) (Eq. 11);
-2. take one step of theta along the Theorem 5.2 estimator with the updated p_inv (Eq. 13, `theta_estimator`);
+2. take one step of theta with the updated p_inv: `theta_estimator=model` (default) is the pathwise gradient of
+   the gap term through a learned forward model g(s, a) (fit by MSE on the same minibatch first), `paper` is
+   Eq. 13, `score` the full score function;
 3. take one SAC step of the inner policy with the new theta held fixed: the critic is on the environment action
    a (whose meaning does not change when theta moves), the actor is reparameterized through f_theta, and the
    entropy term is the inner policy's log pi_i(e|s). With `gap_reward` the reward also gets alpha * log p_inv.
@@ -21,7 +23,8 @@ from flax import struct
 from mnse_jax import action_map, inverse_dynamics
 from mnse_jax.agents.sac import SACState, make_sac_parts
 from mnse_jax.config import TrainConfig
-from mnse_jax.losses.mnse import inverse_dynamics_loss, theta_loss
+from mnse_jax.forward_model import ForwardModel, model_loss
+from mnse_jax.losses.mnse import inverse_dynamics_loss, pathwise_theta_loss, residual_next_state, theta_loss
 from mnse_jax.networks import ACTIVATIONS, log_prob, mode
 from mnse_jax.types import Agent, Metrics, PyTree, Transition
 from mnse_jax.update import gradient_update
@@ -36,11 +39,17 @@ class MNSEState:
     theta_opt: PyTree
     inverse: PyTree
     inverse_opt: PyTree
+    model: PyTree = None  # forward model g(s, a) of theta_estimator=model; None (no leaves) otherwise
+    model_opt: PyTree = None
 
 
 def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
     """MNSE on top of SAC's parts; the inner action is stored in `extras["e"]` for diagnostics."""
     sac = make_sac_parts(config, obs_size, act_size)
+    floor = config.mnse_slope_floor
+    use_model = config.theta_estimator == "model"
+    model_net = ForwardModel(obs_size, tuple(config.inverse_hidden))  # swish: dg/da is continuous
+    model_tx = optax.adam(config.inverse_lr)
     inverse_net = inverse_dynamics.InverseDynamics(
         act_size, config.inverse_bins, tuple(config.inverse_hidden), ACTIVATIONS[config.activation]
     )
@@ -51,6 +60,7 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         return inverse_dynamics_loss(params, inverse_net.apply, obs, next_obs, e)
 
     inverse_step = gradient_update(inv_loss, inverse_tx)
+    model_step = gradient_update(lambda p, *args: model_loss(p, model_net.apply, *args), model_tx)
 
     def th_loss(
         theta: jax.Array, a: jax.Array, log_pinv: jax.Array, policy_params: PyTree, obs: jax.Array
@@ -66,64 +76,98 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
             estimator=config.theta_estimator,
             baseline=config.theta_baseline,
             log_pi_inner_fn=log_pi_inner if config.theta_estimator == "score" else None,
+            slope_floor=floor,
         )
         return loss, {}
 
-    theta_step = gradient_update(th_loss, theta_tx)
+    def model_th_loss(
+        theta: jax.Array, e: jax.Array, batch: Transition, inverse: PyTree, model: PyTree
+    ) -> tuple[jax.Array, Metrics]:
+        """-mean log p_inv(e | s, s'(f_theta(e))) with s'(a) = s' + g(s, a) - g(s, a_t); p_inv and g held fixed."""
+        inverse, model = jax.lax.stop_gradient((inverse, model))
+
+        def log_pinv_of_action(a: jax.Array) -> jax.Array:
+            s_next = residual_next_state(
+                lambda x: model_net.apply(model, batch.obs, x), a, batch.action, batch.next_obs
+            )
+            return inverse_dynamics.log_prob(inverse_net.apply(inverse, batch.obs, s_next), e)  # (B,)
+
+        return pathwise_theta_loss(theta, e, log_pinv_of_action, slope_floor=floor), {}
+
+    theta_step = gradient_update(model_th_loss if use_model else th_loss, theta_tx)
 
     def init(key: jax.Array) -> MNSEState:
         sac_key, inverse_key = jax.random.split(key)
         theta = action_map.init_theta(act_size, config.mapping_bins)
         obs = jnp.zeros((1, obs_size))
         inverse = inverse_net.init(inverse_key, obs, obs)
+        model = model_net.init(jax.random.fold_in(inverse_key, 1), obs, jnp.zeros((1, act_size))) if use_model else None
         return MNSEState(
             sac=sac.init(sac_key),
             theta=theta,
             theta_opt=theta_tx.init(theta),
             inverse=inverse,
             inverse_opt=inverse_tx.init(inverse),
+            model=model,
+            model_opt=model_tx.init(model) if use_model else None,
         )
 
     def act(state: MNSEState, obs: jax.Array, key: jax.Array) -> tuple[jax.Array, dict[str, jax.Array]]:
         e, _ = sac.sample(state.sac.policy, obs, key)  # (B, A) inner action
-        return action_map.forward(state.theta, e), {"e": e}
+        return action_map.forward(state.theta, e, floor), {"e": e}
 
     def act_mode(state: MNSEState, obs: jax.Array) -> jax.Array:
         loc, _ = sac.policy_net.apply(state.sac.policy, obs)
-        return action_map.forward(state.theta, mode(loc))
+        return action_map.forward(state.theta, mode(loc), floor)
 
     def random_act(state: MNSEState, key: jax.Array, n: int) -> tuple[jax.Array, dict[str, jax.Array]]:
         e = jax.random.uniform(key, (n, act_size), minval=-1.0, maxval=1.0)
-        return action_map.forward(state.theta, e), {"e": e}
+        return action_map.forward(state.theta, e, floor), {"e": e}
 
     def update(state: MNSEState, batch: Transition, key: jax.Array) -> tuple[MNSEState, Metrics]:
         # 1. Inverse dynamics on the inner actions under the current map (Eq. 11).
-        e = action_map.inverse(state.theta, batch.action)  # (B, A)
+        e = action_map.inverse(state.theta, batch.action, floor)  # (B, A)
         inverse, inverse_opt, _, inv_metrics = inverse_step(
             state.inverse, state.inverse_opt, batch.obs, batch.next_obs, e
         )
-        # 2. Action map along the Theorem 5.2 estimator, weighted by the updated log p_inv.
+        # 2. Action map along the chosen estimator, with the updated p_inv (and forward model).
         logits = inverse_net.apply(inverse, batch.obs, batch.next_obs)  # (B, A, M)
         log_pinv = inverse_dynamics.log_prob(logits, e)  # (B,)
-        theta, theta_opt, _, _ = theta_step(
-            state.theta, state.theta_opt, batch.action, log_pinv, state.sac.policy, batch.obs
-        )
+        model, model_opt, model_metrics = state.model, state.model_opt, {}
+        if use_model:
+            model, model_opt, _, model_metrics = model_step(
+                state.model, state.model_opt, batch.obs, batch.action, batch.next_obs
+            )
+            theta, theta_opt, _, _ = theta_step(state.theta, state.theta_opt, e, batch, inverse, model)
+        else:
+            theta, theta_opt, _, _ = theta_step(
+                state.theta, state.theta_opt, batch.action, log_pinv, state.sac.policy, batch.obs
+            )
         # 3. SAC on the inner policy through the new, fixed map.
         frozen = jax.lax.stop_gradient(theta)
         sac_batch = batch
         if config.gap_reward:
             bonus = jnp.exp(state.sac.log_alpha) * log_pinv
             sac_batch = batch.replace(reward=batch.reward + jax.lax.stop_gradient(bonus))
-        sac_state, sac_metrics = sac.update(state.sac, sac_batch, key, lambda x: action_map.forward(frozen, x))
-        k = action_map.slopes(theta)  # (A, N)
+        sac_state, sac_metrics = sac.update(state.sac, sac_batch, key, lambda x: action_map.forward(frozen, x, floor))
+        k = action_map.slopes(theta, floor)  # (A, N)
         metrics = {
             **sac_metrics,
             **inv_metrics,
+            **model_metrics,
             "gap_term": jnp.mean(log_pinv),
             "slope_min": jnp.min(k),
             "slope_max": jnp.max(k),
         }
-        new_state = MNSEState(sac=sac_state, theta=theta, theta_opt=theta_opt, inverse=inverse, inverse_opt=inverse_opt)
+        new_state = MNSEState(
+            sac=sac_state,
+            theta=theta,
+            theta_opt=theta_opt,
+            inverse=inverse,
+            inverse_opt=inverse_opt,
+            model=model,
+            model_opt=model_opt,
+        )
         return new_state, metrics
 
     return Agent(init=init, act=act, mode=act_mode, random_act=random_act, update=update)

@@ -16,7 +16,8 @@ import jax
 from mnse_jax import action_map
 from mnse_jax.inverse_dynamics import accuracy, log_prob, masked_mean
 
-ESTIMATORS = ("paper", "score")
+ESTIMATORS = ("paper", "score")  # score-function estimators of theta_loss
+THETA_ESTIMATORS = ("model", "paper", "score")  # what the agent offers: model = pathwise through a learned g
 BASELINES = ("none", "mean")
 
 
@@ -30,6 +31,7 @@ def theta_score(
     a: jax.Array,
     estimator: str = "paper",
     log_pi_inner_fn: Callable[[jax.Array], jax.Array] | None = None,
+    slope_floor: float = 0.0,
 ) -> jax.Array:
     """Per-sample log-density whose theta-gradient is the estimator's score. (B,).
 
@@ -39,12 +41,12 @@ def theta_score(
     """
     if estimator not in ESTIMATORS:
         raise ValueError(f"estimator must be one of {ESTIMATORS}, got {estimator!r}")
-    e = action_map.inverse(theta, a)  # (B, act_dim), depends on theta
+    e = action_map.inverse(theta, a, slope_floor)  # (B, act_dim), depends on theta
     if estimator == "paper":
-        return -action_map.log_det_jacobian(theta, jax.lax.stop_gradient(e))
+        return -action_map.log_det_jacobian(theta, jax.lax.stop_gradient(e), slope_floor)
     if log_pi_inner_fn is None:
         raise ValueError("estimator='score' needs log_pi_inner_fn(e) -> (B,), got None")
-    return log_pi_inner_fn(e) - action_map.log_det_jacobian(theta, e)
+    return log_pi_inner_fn(e) - action_map.log_det_jacobian(theta, e, slope_floor)
 
 
 def theta_loss(
@@ -55,6 +57,7 @@ def theta_loss(
     estimator: str = "paper",
     baseline: str = "none",
     log_pi_inner_fn: Callable[[jax.Array], jax.Array] | None = None,
+    slope_floor: float = 0.0,
 ) -> jax.Array:
     """Score-function surrogate: -grad_theta of this = masked mean of score(a) * (log p_inv - b).
 
@@ -66,6 +69,7 @@ def theta_loss(
       estimator: "paper" (Eq. 13, default) or "score" (full env-action score; needs log_pi_inner_fn).
       baseline: "none", or "mean" (subtract the masked batch mean of the weight). Caution: neither score
         has zero mean for the piecewise-linear map, so "mean" changes the expectation (docs/mnse.md).
+      slope_floor: the map's k_min (action_map).
     """
     if baseline not in BASELINES:
         raise ValueError(f"baseline must be one of {BASELINES}, got {baseline!r}")
@@ -74,7 +78,7 @@ def theta_loss(
     w = jax.lax.stop_gradient(log_pinv_weight)  # (B,)
     if baseline == "mean":
         w = w - masked_mean(w, mask)
-    score = theta_score(theta, a, estimator, log_pi_inner_fn)  # (B,)
+    score = theta_score(theta, a, estimator, log_pi_inner_fn, slope_floor)  # (B,)
     return -masked_mean(score * w, mask)
 
 
@@ -83,15 +87,29 @@ def pathwise_theta_loss(
     e: jax.Array,
     log_pinv_of_action_fn: Callable[[jax.Array], jax.Array],
     mask: jax.Array | None = None,
+    slope_floor: float = 0.0,
 ) -> jax.Array:
     """Reparameterised surrogate -mean log p_inv(e | s, s'(f_theta(e))); unbiased for grad J.
 
     ``log_pinv_of_action_fn(a) -> (B,)`` must be differentiable in the env action a (B, act_dim): e.g.
     log p_inv(e | s, step(s, a)) with a differentiable simulator (MJX) and a reparameterised noise sample,
-    or a learned critic of E[log p_inv | s, e, a]. e (B, act_dim) is held fixed (stop_gradient).
+    or ``residual_next_state`` of a learned forward model (estimator "model"). e (B, act_dim) is held fixed.
     """
-    a = action_map.forward(theta, jax.lax.stop_gradient(e))  # (B, act_dim)
+    a = action_map.forward(theta, jax.lax.stop_gradient(e), slope_floor)  # (B, act_dim)
     return -masked_mean(log_pinv_of_action_fn(a), mask)
+
+
+def residual_next_state(
+    model_fn: Callable[[jax.Array], jax.Array], a: jax.Array, a_data: jax.Array, next_obs: jax.Array
+) -> jax.Array:
+    """s'(a) = s'_t + g(a) - g(a_t) with g(a_t) held fixed: the observed next state, moved by the model. (B, obs).
+
+    ``model_fn(a) -> (B, obs)`` is the learned mean next state g(s_t, a) at the batch's states. At a = a_t the
+    value is exactly s'_t (the residual s'_t - g(s_t, a_t) plays the noise sample xi_t), and d s'/da = dg/da.
+    If s' = m(s, a) + xi with xi independent of a and g = m, the pathwise loss through this is exact
+    (docs/mnse.md, section 3b); a wrong g biases it only through dg/da - dm/da.
+    """
+    return next_obs + model_fn(a) - jax.lax.stop_gradient(model_fn(a_data))
 
 
 def inverse_dynamics_loss(
