@@ -89,7 +89,7 @@ class TrainConfig:
     inverse_lr: float = _f(3e-4, "learning rate of the inverse dynamics model (Adam)")
     inverse_hidden: tuple[int, ...] = _f((256, 256), "hidden layer widths of the inverse dynamics model")
     theta_estimator: str = _f(
-        "paper", "theta gradient: model (pathwise through a learned forward model), paper (Eq. 13) or score"
+        "model", "theta gradient: model (pathwise through a learned forward model), paper (Eq. 13) or score"
     )
     mnse_slope_floor: float = _f(0.1, "k_min of the action map's slopes (mean slope 1), in [0, 1); 0 = paper's map")
     theta_baseline: str = _f("none", "variance reduction of the theta gradient: none or mean (batch baseline)")
