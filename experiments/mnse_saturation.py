@@ -1,0 +1,107 @@
+"""MNSE against SAC behind a saturating actuator at eap 0.4: one configuration per process, K vmapped seeds.
+
+    python experiments/mnse_saturation.py --out results/mnse_saturation --config ant_u_mnse
+    python experiments/mnse_saturation.py --list
+
+Configurations `<env>_<ctrl_cost_on>_<method>`: env ant or halfcheetah (saturation, eap 0.4), ctrl_cost_on y or u,
+method sac, mnse (the default estimator, `model`) or mnse_paper (Eq. 13). Each call trains one configuration into
+`--out/<config>/` (metrics.jsonl streams chunk by chunk, so a killed job keeps its finished chunks) and merges its
+summary into `--out/summary.json`: final evaluation returns per seed with a 95 % bootstrap interval, evaluation
+episode lengths, the redundant share of applied actions, the slope range of the map (MNSE) and the kNN next-state
+entropy. Extra `key=value` arguments go to the TrainConfig (e.g. `total_steps=20000` for a smoke test).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from compare_algos import header, train_and_summarize
+
+from mnse_jax.cli import parse_args
+from mnse_jax.metrics import read_metrics
+
+METHODS = {
+    "sac": ["algo=sac"],
+    "mnse": ["algo=mnse", "theta_estimator=model"],
+    "mnse_paper": ["algo=mnse", "theta_estimator=paper"],
+}
+SETTINGS = {"ant_y": ("ant", "y"), "ant_u": ("ant", "u"), "halfcheetah_y": ("halfcheetah", "y")}
+CONFIGS = {f"{s}_{m}": (s, m) for s in SETTINGS for m in METHODS}
+
+
+def config_args(name: str, seeds: int, steps: int, env: str | None = None) -> list[str]:
+    """The `key=value` arguments of configuration `name` (`env` replaces its environment, for a smoke test)."""
+    setting, method = CONFIGS[name]
+    env_name, cost_on = SETTINGS[setting]
+    return [
+        f"env={env or env_name}",
+        "actuator=saturation",
+        "eap=0.4",
+        f"ctrl_cost_on={cost_on}",
+        f"seeds={seeds}",
+        f"total_steps={steps}",
+        f"checkpoint_every={10 * steps}",
+        *METHODS[method],
+    ]
+
+
+def check_ctrl_cost_reaches_env(args: list[str]) -> None:
+    """Fail fast if the trainer's env stack ignores ctrl_cost_on=u (the trainer must pass it to envs.make)."""
+    from mnse_jax.envs.ctrl_cost import CtrlCostOnU
+    from mnse_jax.envs.registry import PHYSICS_ENVS
+    from mnse_jax.trainer import make_envs
+
+    config = parse_args(args)
+    if config.ctrl_cost_on != "u" or config.env not in PHYSICS_ENVS:
+        return
+    env = make_envs(config)[0]
+    while not isinstance(env, CtrlCostOnU):
+        if not hasattr(env, "env"):
+            raise SystemExit("ctrl_cost_on=u does not reach the env: make_envs must pass ctrl_cost_on to envs.make")
+        env = env.env
+
+
+def extra_metrics(run_dir: Path) -> dict:
+    """Final evaluation episode lengths, and the map's slope range and training redundant share where logged."""
+    records = read_metrics(run_dir / "metrics.jsonl")
+    last = lambda key: next((r[key] for r in reversed(records) if key in r), None)
+    out = {key: last(key) for key in ("eval/episode_length", "slope_min", "slope_max", "redundant_fraction")}
+    lengths = out["eval/episode_length"]
+    if lengths is not None:
+        out["eval_episode_length_median"] = float(np.median(lengths))
+    return out
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=Path("results/mnse_saturation"))
+    parser.add_argument("--config", choices=sorted(CONFIGS))
+    parser.add_argument("--list", action="store_true", help="print the configuration names and exit")
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--steps", type=int, default=1_000_000)
+    parser.add_argument("--env", default=None, help="replace the configuration's env (pointmass: a smoke test)")
+    parser.add_argument("overrides", nargs="*", help="extra key=value TrainConfig overrides")
+    args = parser.parse_args()
+    if args.list or args.config is None:
+        print("\n".join(sorted(CONFIGS)))
+        return
+    keys = [*config_args(args.config, args.seeds, args.steps, args.env), *args.overrides]
+    check_ctrl_cost_reaches_env(keys)
+    args.out.mkdir(parents=True, exist_ok=True)
+    result = train_and_summarize(keys, args.out / args.config)
+    result.update(extra_metrics(args.out / args.config))
+    path = args.out / "summary.json"
+    summary = json.loads(path.read_text()) if path.exists() else header()
+    summary["runs"][args.config] = {**result, "header": header()}  # each config's own command, date and device
+    path.write_text(json.dumps(summary, indent=2))
+    print(args.config, json.dumps({k: v for k, v in result.items() if k not in ("config", "curves")}), flush=True)
+
+
+if __name__ == "__main__":
+    main()
