@@ -1,7 +1,7 @@
 """MNSE against SAC behind a saturating actuator at eap 0.4: one configuration per process, K vmapped seeds.
 
-    python experiments/mnse_saturation.py --out results/mnse_saturation --config ant_u_mnse
-    python experiments/mnse_saturation.py --list
+    python -m experiments.mnse_saturation --out results/mnse_saturation --config ant_u_mnse
+    python -m experiments.mnse_saturation --list
 
 Configurations `<env>_<ctrl_cost_on>_<method>`: env ant or halfcheetah (saturation, eap 0.4), ctrl_cost_on y or u,
 method sac, mnse (the default estimator, `model`) or mnse_paper (Eq. 13). Each call trains one configuration into
@@ -15,15 +15,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import sys
 from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from compare_algos import header, train_and_summarize
-
-from mnse_jax.cli import parse_args
+from experiments.compare_algos import header, train_and_summarize
 from mnse_jax.metrics import read_metrics
 
 METHODS = {
@@ -51,22 +47,6 @@ def config_args(name: str, seeds: int, steps: int, env: str | None = None) -> li
     ]
 
 
-def check_ctrl_cost_reaches_env(args: list[str]) -> None:
-    """Fail fast if the trainer's env stack ignores ctrl_cost_on=u (the trainer must pass it to envs.make)."""
-    from mnse_jax.envs.ctrl_cost import CtrlCostOnU
-    from mnse_jax.envs.registry import PHYSICS_ENVS
-    from mnse_jax.trainer import make_envs
-
-    config = parse_args(args)
-    if config.ctrl_cost_on != "u" or config.env not in PHYSICS_ENVS:
-        return
-    env = make_envs(config)[0]
-    while not isinstance(env, CtrlCostOnU):
-        if not hasattr(env, "env"):
-            raise SystemExit("ctrl_cost_on=u does not reach the env: make_envs must pass ctrl_cost_on to envs.make")
-        env = env.env
-
-
 def extra_metrics(run_dir: Path) -> dict:
     """Final evaluation episode lengths, and the map's slope range and training redundant share where logged."""
     records = read_metrics(run_dir / "metrics.jsonl")
@@ -92,7 +72,6 @@ def main() -> None:
         print("\n".join(sorted(CONFIGS)))
         return
     keys = [*config_args(args.config, args.seeds, args.steps, args.env), *args.overrides]
-    check_ctrl_cost_reaches_env(keys)
     args.out.mkdir(parents=True, exist_ok=True)
     result = train_and_summarize(keys, args.out / args.config)
     result.update(extra_metrics(args.out / args.config))

@@ -82,6 +82,7 @@ def make_envs(config: TrainConfig, *, env: Env | None = None, eval_env: Env | No
         episode_length=config.episode_length,
         solver_iterations=config.solver_iterations,
         ls_iterations=config.ls_iterations,
+        ctrl_cost_on=config.ctrl_cost_on,
     )
     if env is None and eval_env is None:  # one trace of the physics for both (envs.TracedOnce)
         return make_env_pair(config.env, **env_kwargs)
