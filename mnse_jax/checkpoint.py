@@ -10,6 +10,10 @@ Supported leaves: jax / numpy arrays of any dtype (incl. bfloat16, bool), raw ui
 the saved impl), Python scalars. Containers: dicts, lists, tuples, None, `flax.struct` dataclasses, optax
 states, brax `State`.
 
+`restore_newest` resumes from the newest checkpoint that restores: a damaged one (a truncated array file or
+metadata, a half-deleted folder) is reported in one line and moved to `<directory>.damaged/<step>` (kept for
+inspection, out of the way of later saves), and the next older one is tried.
+
 Restore checks the target against the checkpoint's own metadata and raises ValueError on any missing / extra
 leaf or shape / dtype difference, because orbax would silently cast dtypes (e.g. a float32 checkpoint restored
 into a bfloat16 template), which would break bitwise resumption without an error.
@@ -21,6 +25,7 @@ device buffers) and writes in a background thread; the next `save`, `wait_until_
 from __future__ import annotations
 
 import operator
+from collections.abc import Callable
 from pathlib import Path
 from types import TracebackType
 from typing import Any
@@ -33,7 +38,11 @@ from orbax.checkpoint.checkpoint_manager import DEFAULT_ITEM_NAME
 
 from mnse_jax.metrics import to_jsonable
 
-__all__ = ["Checkpointer"]
+__all__ = ["CheckpointMismatch", "Checkpointer"]
+
+
+class CheckpointMismatch(ValueError):
+    """A readable checkpoint whose leaves differ from the target structure (another configuration's state)."""
 
 
 def _leaf_signature(leaf: Any) -> tuple[tuple[int, ...], np.dtype] | None:
@@ -172,6 +181,38 @@ class Checkpointer:
         restored = self._mgr.restore(step, args=ocp.args.StandardRestore(target, fallback_sharding=fallback))
         return _refill_empty(abstract_state, restored)
 
+    def restore_newest(self, abstract_state: Any, *, report: Callable[[str], None] = print) -> tuple[int, Any]:
+        """(step, state) of the newest checkpoint that restores into `abstract_state`, newest first.
+
+        A checkpoint that fails to read is reported through `report` (one line) and moved aside. Raises
+        CheckpointMismatch if a readable checkpoint does not fit `abstract_state` (another configuration: nothing is
+        moved), ValueError if no checkpoint restores.
+        """
+        self.wait_until_finished()
+        for step in reversed(self.all_steps()):
+            try:
+                return step, self.restore(step, abstract_state)
+            except CheckpointMismatch as err:
+                if self._readable(step):
+                    raise
+                cause = err
+            except Exception as err:
+                cause = err
+            aside = self.directory.with_name(self.directory.name + ".damaged") / str(step)
+            aside.parent.mkdir(parents=True, exist_ok=True)
+            (self.directory / str(step)).rename(aside)
+            self._mgr.reload()
+            first = str(cause).strip().splitlines()[0][:200] if str(cause).strip() else type(cause).__name__
+            report(f"warning: checkpoint {step} in {self.directory} does not restore ({first}); moved to {aside}")
+        raise ValueError(f"no checkpoint in {self.directory} restores")
+
+    def _readable(self, step: int) -> bool:
+        """Whether checkpoint `step`'s own array metadata reads as a complete tree (not a damaged _METADATA)."""
+        try:
+            return bool(ocp.tree.to_flat_dict(self._mgr.item_metadata(step).tree))
+        except Exception:
+            return False
+
     def _check_compatible(self, step: int, target: Any) -> None:
         """Raise ValueError listing leaves whose presence, shape or dtype differ from checkpoint `step`."""
         saved = ocp.tree.to_flat_dict(self._mgr.item_metadata(step).tree)
@@ -190,7 +231,7 @@ class Checkpointer:
                 problems.append(f"{name}: checkpoint has shape {s[0]} {s[1]}, abstract_state {w[0]} {w[1]}")
         if problems:
             more = f" (+{len(problems) - 8} more)" if len(problems) > 8 else ""
-            raise ValueError(
+            raise CheckpointMismatch(
                 f"abstract_state does not match checkpoint {step} in {self.directory}: "
                 + "; ".join(problems[:8])
                 + more

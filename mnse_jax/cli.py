@@ -14,7 +14,7 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from mnse_jax.config import PRESETS, ConfigError, TrainConfig
+from mnse_jax.config import BACKENDS, PRESETS, ConfigError, TrainConfig
 
 FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
 CONFIG_FILE = "config.yaml"  # a run directory's saved configuration (written by `mnse_jax.run`)
@@ -52,7 +52,11 @@ def help_text() -> str:
         default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
         shown = "null" if default is None else (list(default) if isinstance(default, tuple) else default)
         head = f"  {f.name}={shown}"
-        wrapped = textwrap.wrap(f"{f.metadata['help']} [{_type_name(f.type)}]", 70)
+        choices = f": {', '.join(BACKENDS)}" if f.name == "backend" else ""
+        wrapped = textwrap.wrap(f"{f.metadata['help']}{choices} [{_type_name(f.type)}]", 70)
+        if len(head) >= 33:  # a long default gets its own line instead of running into the text
+            lines.append(head)
+            head = ""
         lines.append(f"{head:<34}{wrapped[0]}")
         lines.extend(f"{'':<34}{w}" for w in wrapped[1:])
     return "\n".join(lines)
@@ -65,7 +69,16 @@ def _split(arg: str) -> tuple[str, str]:
     key = key.lstrip("+")
     if key not in FIELDS:
         raise ConfigError(f"unknown key {key!r}; allowed keys: {', '.join(FIELDS)}")
-    return key, value
+    return key, _whole_number(value) if key == "total_steps" else value
+
+
+def _whole_number(value: str) -> str:
+    """`1e6` / `2.5e5` -> `1000000` / `250000` (how step counts are written); anything else unchanged."""
+    try:
+        number = float(value)
+    except ValueError:
+        return value
+    return str(int(number)) if number.is_integer() else value
 
 
 def saved_config(run_dir: str | Path) -> DictConfig:

@@ -253,6 +253,8 @@ def validate(c: TrainConfig) -> None:
         _positive(name, getattr(c, name))
     for name in ("learning_starts", "seed"):
         _positive(name, getattr(c, name), zero_ok=True)
+    if c.total_steps > 2**31 - 2**20:  # env_steps and updates are int32 counters of the compiled program
+        raise ConfigError(f"total_steps={c.total_steps} is out of range; allowed: <= {2**31 - 2**20} per seed")
     if c.compile_cache is not None and not c.compile_cache.strip():
         raise ConfigError(f"compile_cache={c.compile_cache!r} is invalid; allowed: a directory path or null")
     for name in ("solver_iterations", "ls_iterations"):

@@ -1,4 +1,4 @@
-"""Ctrl-C handling that lets the trainer finish its current chunk, checkpoint and exit cleanly.
+"""Ctrl-C and SIGTERM handling that lets the trainer finish its current chunk, checkpoint and exit cleanly.
 
 Usage::
 
@@ -7,10 +7,12 @@ Usage::
             state = train_chunk(state)        # a compiled chunk is never cut in half
             checkpointer.save(step, state)
 
-The first SIGINT sets `.requested` and prints one line; a second raises KeyboardInterrupt (the escape hatch if
-the chunk hangs). Python runs signal handlers only between bytecodes, so even the second Ctrl-C takes effect
-once the running XLA computation returns control. Off the main thread, signal handlers cannot be installed:
-the context is then a no-op (`.requested` stays False, `.active` is False).
+The first SIGINT or SIGTERM (what `timeout`, `kill` and batch schedulers send) sets `.requested` and `.signal`
+(its number) and prints one line, on a line of its own when stderr is a terminal with a progress bar on it; a
+second raises KeyboardInterrupt (the escape hatch if the chunk hangs). Python runs signal handlers only between
+bytecodes, so even the second Ctrl-C takes effect once the running XLA computation returns control. Off the main
+thread, signal handlers cannot be installed: the context is then a no-op (`.requested` stays False, `.active` is
+False).
 """
 
 from __future__ import annotations
@@ -25,14 +27,16 @@ from typing import Any
 __all__ = ["GracefulInterrupt"]
 
 _DEFAULT_MESSAGE = (
-    "Interrupt received: finishing the current chunk, checkpointing, then exiting (Ctrl-C again to abort)."
+    "interrupt received: finishing the current chunk, checkpointing, then exiting (the same signal again aborts)."
 )
 
 
 class GracefulInterrupt:
     """Context manager turning the first SIGINT (or any of `signals`) into a flag instead of an exception."""
 
-    def __init__(self, *, signals: Sequence[int] = (signal.SIGINT,), message: str = _DEFAULT_MESSAGE) -> None:
+    def __init__(
+        self, *, signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM), message: str = _DEFAULT_MESSAGE
+    ) -> None:
         valid = set(signal.valid_signals())
         sigs = tuple(signals)
         if not sigs or any(s not in valid for s in sigs):
@@ -40,6 +44,7 @@ class GracefulInterrupt:
         self.signals: tuple[int, ...] = sigs
         self.message = message
         self.requested = False
+        self.signal: int | None = None  # the first signal received
         self.active = False
         self._previous: dict[int, Any] = {}
 
@@ -48,12 +53,15 @@ class GracefulInterrupt:
         if self.requested:
             raise KeyboardInterrupt
         self.requested = True
-        print(f"[{signal.Signals(signum).name}] {self.message}", file=sys.stderr, flush=True)
+        self.signal = signum
+        newline = "\n" if sys.stderr.isatty() else ""  # off a progress bar's line
+        print(f"{newline}[{signal.Signals(signum).name}] {self.message}", file=sys.stderr, flush=True)
 
     def __enter__(self) -> GracefulInterrupt:
         if self.active:
             raise ValueError("GracefulInterrupt is not re-entrant; create a new instance")
         self.requested = False
+        self.signal = None
         if threading.current_thread() is not threading.main_thread():
             return self  # signal.signal only works on the main thread: no-op
         for s in self.signals:

@@ -9,6 +9,8 @@ kernels when a new process compiles again, concurrently even more so: see `compi
 
 from __future__ import annotations
 
+import contextlib
+import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -18,13 +20,16 @@ import jax
 import numpy as np
 from omegaconf import OmegaConf
 
-from mnse_jax.checkpoint import Checkpointer
+from mnse_jax.checkpoint import Checkpointer, CheckpointMismatch
 from mnse_jax.cli import CONFIG_FILE, saved_config
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.interrupt import GracefulInterrupt
 from mnse_jax.metrics import MetricsWriter, drop_records_after, read_metrics
 from mnse_jax.programs import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
 from mnse_jax.trainer import Trainer, TrainState, make_trainer
+from mnse_jax.training import guard
+from mnse_jax.training.failures import run_errors, start_errors
+from mnse_jax.training.lock import RunLock
 
 METRICS_FILE = "metrics.jsonl"
 CURVE_FILE = "learning_curve.png"
@@ -36,6 +41,7 @@ class RunResult:
     state: TrainState  # leading seed axis on every leaf
     chunks_done: int
     interrupted: bool
+    stop_signal: int | None = None  # the signal that interrupted the run (SIGINT, SIGTERM), if it was
 
 
 def default_run_dir(config: TrainConfig) -> Path:
@@ -139,13 +145,26 @@ def run(
         config = resumed_config(load_config(resume_dir), config, resume_dir)
         run_dir = resume_dir
     run_dir = Path(run_dir or config.run_dir or default_run_dir(config))
+    with start_errors(run_dir):
+        run_dir.mkdir(parents=True, exist_ok=True)
+        lock = RunLock(run_dir)
+        lock.acquire()
+    try:
+        return _run_locked(config, run_dir, resume_dir, max_chunks, trainer)
+    finally:
+        lock.release()
+
+
+def _run_locked(
+    config: TrainConfig, run_dir: Path, resume_dir: Path | None, max_chunks: int | None, trainer: Trainer | None
+) -> RunResult:
     if resume_dir is None and (run_dir / METRICS_FILE).exists():
         raise ConfigError(
             f"run_dir={str(run_dir)!r} already holds a run; allowed: resume={str(run_dir)!r} or a new run_dir"
         )
-    run_dir.mkdir(parents=True, exist_ok=True)
     trainer = trainer or make_trainer(config)
-    ckpt = Checkpointer(run_dir / "checkpoints")
+    with start_errors(run_dir):
+        ckpt = Checkpointer(run_dir / "checkpoints")
     restoring = resume_dir is not None and ckpt.latest_step() is not None
     fns = compile_trainer(trainer)
     if parallel_compile_on(config):
@@ -154,54 +173,69 @@ def run(
     start_chunk = 0
     if restoring:
         abstract = jax.eval_shape(jax.vmap(trainer.init), seed_keys(config))
-        start_chunk = int(ckpt.latest_step())
         try:
-            state = ckpt.restore(start_chunk, abstract)
-        except ValueError as err:
+            start_chunk, state = ckpt.restore_newest(abstract, report=lambda line: print(line, file=sys.stderr))
+        except CheckpointMismatch as err:
             raise ConfigError(
                 f"resume={str(resume_dir)!r}: its checkpoint does not fit its config.yaml ({err})"
             ) from err
+        except ValueError as err:
+            raise ConfigError(f"resume={str(resume_dir)!r}: {err}; allowed: a run directory with one") from err
         drop_records_after(run_dir / METRICS_FILE, key="chunk", value=start_chunk)
     else:  # a new run, or a resumed one that never reached its first checkpoint
         drop_records_after(run_dir / METRICS_FILE, key="chunk", value=0)
         state = fns.prefill(commit(fns.init(seed_keys(config))))
-    save_config(config.replace(resume=None), run_dir / CONFIG_FILE)  # only once the state is known to fit it
+    with start_errors(run_dir):
+        save_config(config.replace(resume=None), run_dir / CONFIG_FILE)  # only once the state is known to fit it
+        writer = MetricsWriter(run_dir / METRICS_FILE)
     bar = _progress(config, config.env_steps_after(start_chunk))
     interrupted = False
     chunks_done = saved_chunk = start_chunk
-    with MetricsWriter(run_dir / METRICS_FILE) as writer, GracefulInterrupt() as stop:
-        start_time = last_time = time.perf_counter()
-        for chunk in range(start_chunk, config.num_chunks):
-            if max_chunks is not None and chunk - start_chunk >= max_chunks:
-                break
-            state, metrics = fns.chunk(state)
-            record = {"chunk": chunk + 1, **_host(metrics, seeds)}
-            now = time.perf_counter()
-            record["env_steps"] = config.env_steps_after(chunk + 1)
-            record["env_steps_per_s"] = config.chunk_env_steps * seeds / (now - last_time)
-            record["time_s"] = now - start_time
-            last = chunk + 1 == config.num_chunks
-            if (chunk + 1) % config.chunks_per_eval == 0 or last:
-                record.update(_host(fns.evaluate(state), seeds))
-            writer.write(record)
-            chunks_done = chunk + 1
-            if bar is not None:
-                bar.update(config.chunk_env_steps)
-                bar.set_postfix(sps=f"{record['env_steps_per_s']:.0f}", ret=_short(record))
-            interrupted = stop.requested
-            if (chunk + 1) % config.chunks_per_checkpoint == 0 or last or interrupted:
-                ckpt.save(chunk + 1, state, metadata={"chunk": chunk + 1, "env_steps": record["env_steps"]})
-                saved_chunk = chunk + 1
-            if interrupted:
-                break
-            last_time = time.perf_counter()
-        if chunks_done > saved_chunk:  # stopped early by max_chunks: keep the run resumable
-            ckpt.save(chunks_done, state, metadata={"chunk": chunks_done})
-    if bar is not None:
-        bar.close()
-    ckpt.close()
+    stop = GracefulInterrupt()
+    try:
+        with writer, stop, run_errors(run_dir, ckpt.directory, ckpt.latest_step):
+            start_time = last_time = time.perf_counter()
+            for chunk in range(start_chunk, config.num_chunks):
+                if max_chunks is not None and chunk - start_chunk >= max_chunks:
+                    break
+                state, metrics = fns.chunk(state)
+                record = {"chunk": chunk + 1, **_host(metrics, seeds)}
+                now = time.perf_counter()
+                record["env_steps"] = config.env_steps_after(chunk + 1)
+                record["env_steps_per_s"] = config.chunk_env_steps * seeds / (now - last_time)
+                record["time_s"] = now - start_time
+                last = chunk + 1 == config.num_chunks
+                if (chunk + 1) % config.chunks_per_eval == 0 or last:
+                    record.update(_host(fns.evaluate(state), seeds))
+                diverged = guard.mark(record, seeds)
+                writer.write(record)
+                guard.stop_if_diverged(diverged, record, run_dir, ckpt.latest_step())
+                chunks_done = chunk + 1
+                if bar is not None:
+                    bar.update(config.chunk_env_steps)
+                    bar.set_postfix(sps=f"{record['env_steps_per_s']:.0f}", ret=_short(record))
+                interrupted = stop.requested
+                if (chunk + 1) % config.chunks_per_checkpoint == 0 or last or interrupted:
+                    ckpt.save(chunk + 1, state, metadata={"chunk": chunk + 1, "env_steps": record["env_steps"]})
+                    saved_chunk = chunk + 1
+                if interrupted:
+                    break
+                last_time = time.perf_counter()
+            if chunks_done > saved_chunk:  # stopped early by max_chunks: keep the run resumable
+                ckpt.save(chunks_done, state, metadata={"chunk": chunks_done})
+    finally:
+        if bar is not None:
+            bar.close()
+        with contextlib.suppress(Exception):  # a failed save must not hide the error that ended the run
+            ckpt.close()
     _plot(run_dir)
-    return RunResult(run_dir=run_dir, state=state, chunks_done=chunks_done, interrupted=interrupted)
+    return RunResult(
+        run_dir=run_dir,
+        state=state,
+        chunks_done=chunks_done,
+        interrupted=interrupted,
+        stop_signal=stop.signal if interrupted else None,
+    )
 
 
 def _short(record: dict[str, Any]) -> str:

@@ -1,4 +1,8 @@
-"""Command line: `python -m mnse_jax.train env=ant eap=0.4 algo=mnse seeds=3` (see `--help`)."""
+"""Command line: `python -m mnse_jax.train env=ant eap=0.4 algo=mnse seeds=3` (see `--help`).
+
+Exit statuses (docs/failures.md): 0 finished, 2 bad input, 3 diverged, 4 file-system failure during the run,
+130 / 143 interrupted by SIGINT / SIGTERM after its checkpoint, 1 an unexpected error (a traceback).
+"""
 
 from __future__ import annotations
 
@@ -11,7 +15,7 @@ from mnse_jax.config import ConfigError
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Parse, train, report; bad input exits with status 2 and a one-line message."""
+    """Parse, train, report; every anticipated failure is one line on stderr and its exit status."""
     argv = sys.argv[1:] if argv is None else argv
     if any(a in ("-h", "--help", "help") for a in argv):
         print(help_text())
@@ -19,8 +23,13 @@ def main(argv: list[str] | None = None) -> int:
     try:
         config = parse_args(argv)
         from mnse_jax.run import run  # late import: jax and brax load only for a real run
+        from mnse_jax.training.failures import RunFailure, interrupted_status
 
-        result = run(config)
+        try:
+            result = run(config)
+        except RunFailure as err:
+            print(f"error: {err}", file=sys.stderr)
+            return err.exit_status
     except (ConfigError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -30,10 +39,15 @@ def main(argv: list[str] | None = None) -> int:
     status = f"interrupted; continue with resume={result.run_dir}" if result.interrupted else "done"
     if records:
         final = np.atleast_1d(np.asarray(records[-1]["eval/episode_return"], dtype=float))
-        print(f"{status}: {result.run_dir}  final eval return {np.mean(final):.2f} (seeds: {final.round(2).tolist()})")
+        last = records[-1]
+        at = f"from chunk {last['chunk']} (env step {last['env_steps']})"
+        if last["chunk"] != result.chunks_done:
+            at += f"; the run stopped at chunk {result.chunks_done} of {config.num_chunks}"
+        seeds = final.round(2).tolist()
+        print(f"{status}: {result.run_dir}  final eval return {np.mean(final):.2f} {at} (seeds: {seeds})")
     else:
         print(f"{status}: {result.run_dir}  (no evaluation yet)")
-    return 0
+    return interrupted_status(result.stop_signal) if result.interrupted and result.stop_signal else 0
 
 
 if __name__ == "__main__":

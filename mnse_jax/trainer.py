@@ -24,6 +24,7 @@ from mnse_jax.entropy import knn_entropy
 from mnse_jax.envs import make as make_env
 from mnse_jax.envs import make_pair as make_env_pair
 from mnse_jax.envs import spec
+from mnse_jax.training.guard import finite_report
 from mnse_jax.types import Agent, Metrics, PyTree, Transition
 
 
@@ -167,6 +168,7 @@ def summarize_chunk(state: Any, metrics: Metrics) -> Metrics:
     summary["train/episodes"] = finished
     summary["env_steps"] = state.env_steps
     summary["updates"] = state.updates
+    summary.update(finite_report(summary, state))  # NaN / inf flags of this chunk (mnse_jax.training.guard)
     return summary
 
 

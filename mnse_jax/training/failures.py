@@ -1,0 +1,120 @@
+"""How a run ends when it cannot go on: exit statuses, and file-system errors turned into one line.
+
+Exit statuses of `python -m mnse_jax.train` (docs/failures.md lists every failure mode):
+  0 finished; 1 an unexpected error (a traceback: a bug to report); 2 bad input (a configuration value, a run
+  directory that cannot be used or is held by another run, a resume directory without a usable checkpoint);
+  3 diverged (a non-finite loss, parameter or return); 4 a file-system failure during the run (disk full,
+  read-only, permission); 128 + the signal number (130 SIGINT, 143 SIGTERM) interrupted, after its checkpoint.
+
+A file-system error is found anywhere in an exception's chain (`__cause__` / `__context__`): an `OSError` with an
+errno, or an error whose text carries the system's message for one (orbax and tensorstore wrap the OSError of a
+write in their own exceptions, with `[OS error 28: No space left on device]` in the text).
+"""
+
+from __future__ import annotations
+
+import errno
+import os
+import shutil
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+from mnse_jax.config import ConfigError
+
+EXIT_OK, EXIT_ERROR, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_FILE_SYSTEM = 0, 1, 2, 3, 4
+FILE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.ENOTDIR, errno.EISDIR,
+               errno.EEXIST, errno.EIO, errno.ENOENT)  # fmt: skip
+# Matched in an error's text too (ENOENT, EEXIST and EPERM are not: their messages also describe other failures).
+TEXT_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.ENOTDIR, errno.EISDIR, errno.EIO)
+
+
+def interrupted_status(signum: int) -> int:
+    """The shell's convention for a process ended by signal `signum` (130 for SIGINT, 143 for SIGTERM)."""
+    return 128 + signum
+
+
+class RunFailure(RuntimeError):
+    """A run that stopped before finishing; the message is one line, `exit_status` what the command line returns."""
+
+    exit_status = EXIT_ERROR
+
+
+class Diverged(RunFailure):
+    """A quantity of a chunk became NaN or infinite (see `mnse_jax.training.guard`)."""
+
+    exit_status = EXIT_DIVERGED
+
+
+class FileSystemFailure(RunFailure):
+    """Writing the run directory failed during the run (disk full, read-only, permission)."""
+
+    exit_status = EXIT_FILE_SYSTEM
+
+
+def os_cause(err: BaseException) -> tuple[str, str | None] | None:
+    """(the system's message, the path if known) of the first file-system error in `err`'s chain, else None."""
+    seen: set[int] = set()
+    chain: BaseException | None = err
+    while chain is not None and id(chain) not in seen:
+        seen.add(id(chain))
+        if isinstance(chain, OSError) and chain.errno in FILE_ERRNOS:
+            return chain.strerror or os.strerror(chain.errno), chain.filename
+        text = str(chain)
+        for code in TEXT_ERRNOS:
+            if os.strerror(code) in text:
+                return os.strerror(code), None
+        chain = chain.__cause__ or chain.__context__
+    return None
+
+
+def remove_partial_saves(directory: Path) -> None:
+    """Delete `*.orbax-checkpoint-tmp*` folders of saves that did not commit (never a committed checkpoint)."""
+    if directory.is_dir():
+        for tmp in directory.glob("*.orbax-checkpoint-tmp*"):
+            shutil.rmtree(tmp, ignore_errors=True)
+
+
+@contextmanager
+def start_errors(run_dir: Path) -> Iterator[None]:
+    """File-system errors while setting up `run_dir` -> ConfigError (exit 2) naming the path and the cause."""
+    try:
+        yield
+    except ConfigError:
+        raise
+    except Exception as err:
+        cause = os_cause(err)
+        if cause is None:
+            raise
+        where = f" ({cause[1]})" if cause[1] and str(cause[1]) != str(run_dir) else ""
+        raise ConfigError(
+            f"run_dir={str(run_dir)!r} cannot be used: {cause[0]}{where}; allowed: a writable directory path"
+        ) from err
+
+
+@contextmanager
+def run_errors(run_dir: Path, checkpoints: Path, latest: Callable[[], int | None]) -> Iterator[None]:
+    """File-system errors during training -> FileSystemFailure (exit 4); partial checkpoint folders removed.
+
+    `latest()` gives the newest committed checkpoint step (named in the message as the one kept).
+    """
+    try:
+        yield
+    except (RunFailure, ConfigError):
+        raise
+    except Exception as err:
+        cause = os_cause(err)
+        if cause is None:
+            raise
+        remove_partial_saves(checkpoints)
+        try:
+            step = latest()
+        except Exception:
+            step = None
+        kept = (
+            f"checkpoint {step} is kept; resume={str(run_dir)!r} continues from it once the cause is fixed"
+            if step is not None
+            else "no checkpoint had been written yet"
+        )
+        where = f" ({cause[1]})" if cause[1] else ""
+        raise FileSystemFailure(f"writing run_dir={str(run_dir)!r} failed: {cause[0]}{where}; {kept}") from err

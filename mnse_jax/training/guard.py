@@ -1,0 +1,110 @@
+"""The finite check: which quantities of a chunk are NaN or infinite, computed inside the compiled chunk program.
+
+In the program, `finite_report(summary, state)` adds one boolean flag `nonfinite/<name>` per checked quantity to a
+chunk's summary (the chunk's `summarize_chunk` calls it): every floating metric of the chunk (losses, alpha,
+entropy, ...), the return over the episodes that finished in it (not flagged when no episode finished), the return
+of each environment's running episode, and every floating leaf of the agent's state (parameters, target networks,
+optimizer states), grouped by the agent state's top-level field as `params/<field>`. The flags travel with the
+metrics the host already fetches, so the check costs no extra transfer and no host round trip per update.
+
+On the host, `mark(record, seeds)` pops the flags, writes the diverged quantities' names as `nonfinite` into the
+metrics row, writes non-finite values as the strings "nan", "inf", "-inf" and a return of a chunk in which no
+episode finished as null (with `train/episodes` 0), and returns the diverged seeds; `stop_if_diverged` turns them
+into one `Diverged` error line.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mnse_jax.training.failures import Diverged
+from mnse_jax.types import Metrics
+
+FLAG = "nonfinite/"
+RETURN, EPISODES = "train/episode_return", "train/episodes"
+
+
+def _all_finite(leaves: list[jax.Array]) -> jax.Array:
+    floats = [x for x in leaves if jnp.issubdtype(x.dtype, jnp.inexact)]
+    return jnp.all(jnp.stack([jnp.all(jnp.isfinite(x)) for x in floats])) if floats else jnp.array(True)
+
+
+def finite_report(summary: Metrics, state: Any) -> Metrics:
+    """`{"nonfinite/<name>": () bool}` for the chunk's metrics, returns and agent-state fields (True: diverged).
+
+    `state` needs `agent` (a pytree) and `episode_return` (num_envs,), as every trainer's state has.
+    """
+    flags: Metrics = {}
+    for name, value in summary.items():
+        if name != RETURN and jnp.issubdtype(value.dtype, jnp.inexact):
+            flags[FLAG + name] = ~_all_finite([value])
+    if RETURN in summary:  # NaN without a finished episode is "no episode", not divergence
+        flags[FLAG + RETURN] = (summary[EPISODES] > 0) & ~jnp.isfinite(summary[RETURN])
+    flags[FLAG + "train/running_return"] = ~_all_finite([state.episode_return])
+    agent = state.agent
+    if dataclasses.is_dataclass(agent):
+        fields = {f.name: getattr(agent, f.name) for f in dataclasses.fields(agent)}
+    else:
+        fields = dict(agent) if isinstance(agent, Mapping) else {"agent": agent}
+    for field, subtree in fields.items():
+        leaves = jax.tree.leaves(subtree)
+        if leaves:
+            flags[FLAG + "params/" + field] = ~_all_finite(leaves)
+    return flags
+
+
+def _text(value: float) -> float | str:
+    return value if math.isfinite(value) else ("nan" if math.isnan(value) else ("inf" if value > 0 else "-inf"))
+
+
+def mark(record: dict[str, Any], seeds: int) -> dict[int, list[str]]:
+    """Pop the flags from a host record (per-seed floats / lists), mark its values; {seed: names} of diverged seeds.
+
+    Evaluation values (`eval/*`, computed outside the chunk) are checked here on the host.
+    """
+    per_seed = lambda v: np.asarray(v, dtype=np.float64).reshape(seeds)
+    bad: dict[int, list[str]] = {}
+    for key in [k for k in record if k.startswith(FLAG)]:
+        for seed in np.flatnonzero(per_seed(record.pop(key)) > 0):
+            bad.setdefault(int(seed), []).append(key[len(FLAG) :])
+    episodes = per_seed(record[EPISODES]) if EPISODES in record else np.ones(seeds)
+    for key, value in record.items():
+        if not isinstance(value, (float, list)) or np.size(value) != seeds:  # host-wide values: time_s, ...
+            continue
+        values = per_seed(value)
+        if key.startswith("eval/"):
+            for seed in np.flatnonzero(~np.isfinite(values)):
+                bad.setdefault(int(seed), []).append(key)
+        shown = [None if key == RETURN and n == 0 else _text(float(v)) for v, n in zip(values, episodes, strict=True)]
+        record[key] = shown[0] if seeds == 1 else shown
+    if bad:
+        names = [bad.get(s, []) for s in range(seeds)]
+        record["nonfinite"] = names[0] if seeds == 1 else names
+    return dict(sorted(bad.items()))
+
+
+def stop_if_diverged(bad: dict[int, list[str]], record: dict[str, Any], run_dir: Path, last_good: int | None) -> None:
+    """Raise `Diverged` (one line: seed(s), quantity, env step, the last good checkpoint) if any seed diverged."""
+    if not bad:
+        return
+    seed, names = next(iter(bad.items()))
+    more = f" (+{len(names) - 1} more: see 'nonfinite' in metrics.jsonl)" if len(names) > 1 else ""
+    seeds = f"seed {seed}" if len(bad) == 1 else f"seeds {', '.join(map(str, bad))} (first: seed {seed})"
+    kept = (
+        f"the last good checkpoint is chunk {last_good} in {run_dir / 'checkpoints'} (resume={str(run_dir)!r} "
+        "restarts there and, being deterministic, diverges again: change the configuration in a new run)"
+        if last_good
+        else "no checkpoint had been written yet"
+    )
+    raise Diverged(
+        f"diverged: {seeds}: {names[0]} is not finite{more} in chunk {record['chunk']} (env step "
+        f"{record['env_steps']}); training stopped for every seed without checkpointing that chunk; {kept}"
+    )
