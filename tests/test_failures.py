@@ -120,7 +120,7 @@ def test_finite_report_flags_each_quantity():
         episode_return: jax.Array = dataclasses.field(default_factory=lambda: jnp.zeros(4))
 
     summary = {"loss": jnp.array(jnp.nan), "train/episode_return": jnp.array(jnp.nan), "train/episodes": jnp.array(0)}
-    flags = {k: bool(v) for k, v in jax.jit(guard.finite_report, static_argnums=1)(summary, State()).items()}
+    flags = {k: bool(v) for k, v in jax.jit(lambda s: guard.finite_report(s, State()))(summary).items()}
     assert flags == {
         "nonfinite/loss": True, "nonfinite/train/episode_return": False, "nonfinite/train/running_return": False,
         "nonfinite/params/q": True, "nonfinite/params/policy": False, "nonfinite/params/step": False,
