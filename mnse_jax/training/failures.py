@@ -14,6 +14,7 @@ write in their own exceptions, with `[OS error 28: No space left on device]` in 
 from __future__ import annotations
 
 import errno
+import logging
 import os
 import shutil
 from collections.abc import Callable, Iterator
@@ -96,8 +97,13 @@ def start_errors(run_dir: Path) -> Iterator[None]:
 def run_errors(run_dir: Path, checkpoints: Path, latest: Callable[[], int | None]) -> Iterator[None]:
     """File-system errors during training -> FileSystemFailure (exit 4); partial checkpoint folders removed.
 
-    `latest()` gives the newest committed checkpoint step (named in the message as the one kept).
+    `latest()` gives the newest committed checkpoint step (named in the message as the one kept). Orbax's own error
+    logs (a traceback per background save thread) are muted meanwhile: an error it logs reaches the caller anyway,
+    as this one line or, if not a file-system error, as the exception with its traceback.
     """
+    absl = logging.getLogger("absl")
+    level = absl.level
+    absl.setLevel(logging.CRITICAL)
     try:
         yield
     except (RunFailure, ConfigError):
@@ -118,3 +124,5 @@ def run_errors(run_dir: Path, checkpoints: Path, latest: Callable[[], int | None
         )
         where = f" ({cause[1]})" if cause[1] else ""
         raise FileSystemFailure(f"writing run_dir={str(run_dir)!r} failed: {cause[0]}{where}; {kept}") from err
+    finally:
+        absl.setLevel(level)
