@@ -33,6 +33,7 @@ from mnse_jax.training.failures import Diverged
 
 TINY = dict(
     env="pointmass",
+    algo="sac",
     num_envs=8,
     hidden=(32, 32),
     total_steps=2_400,
