@@ -63,7 +63,7 @@ def versions() -> dict[str, str]:
 def run_ours(out: Path, steps: int, eval_every: int, seed: int) -> dict:
     from mnse_jax.config import TrainConfig
     from mnse_jax.metrics import read_metrics
-    from mnse_jax.run import run
+    from mnse_jax.training.loop import run
 
     config = TrainConfig.from_preset(
         "fast",

@@ -41,7 +41,7 @@ from mnse_jax.cli import FIELDS
 from mnse_jax.config import TrainConfig
 from mnse_jax.envs import make as make_env
 from mnse_jax.envs import spec
-from mnse_jax.programs import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
+from mnse_jax.training.programs import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
 from mnse_jax.trainer import make_trainer, make_update_agent
 from mnse_jax.types import Transition
 

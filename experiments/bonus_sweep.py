@@ -100,7 +100,7 @@ def main(argv: list[str] | None = None) -> dict:
     )
     parser.add_argument("overrides", nargs="*", help="extra key=value TrainConfig overrides")
     args = parser.parse_args(argv)
-    from mnse_jax.run import load_config, run
+    from mnse_jax.training.loop import load_config, run
 
     run_dir = args.out / RUN
     wall_s = None

@@ -16,7 +16,7 @@ _LAZY = {
     "make_trainer": ("mnse_jax.trainer", "make_trainer"),
     "Trainer": ("mnse_jax.trainer", "Trainer"),
     "TrainState": ("mnse_jax.trainer", "TrainState"),
-    "run": ("mnse_jax.run", "run"),
+    "run": ("mnse_jax.training.loop", "run"),
     "make_env": ("mnse_jax.envs", "make"),
 }
 _MODULES = ("action_map", "inverse_dynamics", "toy", "envs", "entropy", "networks", "stats")

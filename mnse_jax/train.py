@@ -18,7 +18,7 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         config = parse_args(argv)
-        from mnse_jax.run import run  # late import: jax and brax load only for a real run
+        from mnse_jax.training.loop import run  # late import: jax and brax load only for a real run
 
         result = run(config)
     except (ConfigError, FileNotFoundError) as err:

@@ -221,7 +221,7 @@ def make_update_agent(
 def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env | None = None) -> Trainer:
     """Build the environment, the agent and the pure training functions for `config`."""
     if config.algo == "ppo":  # on-policy: its own rollout/epoch program, the same Trainer interface
-        from mnse_jax.ppo import make_ppo_trainer
+        from mnse_jax.training.on_policy import make_ppo_trainer
 
         return make_ppo_trainer(config, env=env, eval_env=eval_env)
     env, eval_env = make_envs(config, env=env, eval_env=eval_env)

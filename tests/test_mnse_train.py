@@ -11,7 +11,7 @@ import pytest
 
 from mnse_jax import action_map
 from mnse_jax.config import TrainConfig
-from mnse_jax.run import run
+from mnse_jax.training.loop import run
 from mnse_jax.trainer import make_trainer
 
 # The one-step MDP s' = max(y, 0) behind a dead zone with eap 0.4: 60% of the inner action range is dead.

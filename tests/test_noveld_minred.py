@@ -327,7 +327,7 @@ def test_bonus_sweep_vmapped_coefficients_equal_separate_runs(tmp_path):
 
     from mnse_jax.cli import parse_args
     from mnse_jax.metrics import read_metrics
-    from mnse_jax.run import run
+    from mnse_jax.training.loop import run
 
     summary = bonus_sweep.main(
         ["--algo", "minred", "--out", str(tmp_path / "sweep"), "--coefs", "5e-3,5e-1", *SWEEP_TINY]

@@ -13,8 +13,8 @@ import pytest
 
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.metrics import read_metrics
-from mnse_jax.programs import commit as run_commit
-from mnse_jax.run import run
+from mnse_jax.training.programs import commit as run_commit
+from mnse_jax.training.loop import run
 
 TIMING_KEYS = {"env_steps_per_s", "time_s"}
 TINY = dict(
@@ -54,7 +54,7 @@ def test_resume_equals_uninterrupted_run(tmp_path):
 
 def test_parallel_compile_gives_the_same_run_and_resumes(tmp_path):
     """Executables compiled ahead in threads train bit for bit like the lazily jitted ones, also after a resume."""
-    from mnse_jax.programs import parallel_compile_on
+    from mnse_jax.training.programs import parallel_compile_on
 
     config = tiny(seeds=2)
     assert not parallel_compile_on(config)  # null: off on the CPU backend
@@ -72,7 +72,7 @@ def test_parallel_compile_gives_the_same_run_and_resumes(tmp_path):
 
 
 def test_compile_ahead_returns_executables_of_each_program():
-    from mnse_jax.programs import compile_ahead, compile_trainer, seed_keys
+    from mnse_jax.training.programs import compile_ahead, compile_trainer, seed_keys
     from mnse_jax.trainer import make_trainer
 
     config = tiny(seeds=2)
@@ -204,7 +204,7 @@ def test_cli_resume_starts_from_the_saved_configuration(tmp_path):
     """`resume=DIR` alone finishes the saved run; a resumable key given with it is checked against the saved
     values (a short smoke run extended to 1600 steps is valid, though the default learning_starts is 10000)."""
     from mnse_jax.cli import parse_args
-    from mnse_jax.run import save_config
+    from mnse_jax.training.loop import save_config
 
     saved = tiny(total_steps=800)
     save_config(saved, tmp_path / "config.yaml")

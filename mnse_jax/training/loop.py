@@ -23,7 +23,7 @@ from mnse_jax.cli import CONFIG_FILE, saved_config
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.interrupt import GracefulInterrupt
 from mnse_jax.metrics import MetricsWriter, drop_records_after, read_metrics
-from mnse_jax.programs import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
+from mnse_jax.training.programs import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
 from mnse_jax.trainer import Trainer, TrainState, make_trainer
 
 METRICS_FILE = "metrics.jsonl"
