@@ -41,8 +41,9 @@ from mnse_jax.cli import FIELDS
 from mnse_jax.config import TrainConfig
 from mnse_jax.envs import make as make_env
 from mnse_jax.envs import spec
+from mnse_jax.training import make_trainer
+from mnse_jax.training.off_policy import make_update_agent
 from mnse_jax.training.programs import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
-from mnse_jax.trainer import make_trainer, make_update_agent
 from mnse_jax.types import Transition
 
 # Default order: compile first, so its numbers are those of a cold process (as a user's first run); physics
@@ -425,7 +426,7 @@ def cached_init(config: TrainConfig, fns: Any, keys: jax.Array) -> tuple[Any, fl
 
 
 def ours_case(a: argparse.Namespace, algo: str, n: int, ratio: float, seeds: int, name: str = "base") -> dict:
-    """Our compiled chunk (the program `mnse_jax.run` runs), vmapped over seeds, timed after a warm-up chunk.
+    """Our compiled chunk (the program `mnse_jax.training.loop` runs), vmapped over seeds, timed after a warm-up chunk.
 
     No prefill: each vector step stores its transitions before its updates sample: the buffer is never empty.
     `name` is a speed variant (bench_variants.py): config overrides and XLA compiler options.

@@ -27,8 +27,8 @@ import numpy as np
 
 from mnse_jax.cli import parse_args
 from mnse_jax.metrics import read_metrics
-from mnse_jax.training.loop import run
 from mnse_jax.stats import summarize
+from mnse_jax.training.loop import run
 
 
 def header() -> dict:

@@ -34,8 +34,8 @@ import jax
 import numpy as np
 
 from mnse_jax.cli import parse_args
+from mnse_jax.training import make_trainer
 from mnse_jax.training.programs import commit, committed_spec, compile_trainer, seed_keys
-from mnse_jax.trainer import make_trainer
 
 PROGRAMS = ("init", "prefill", "chunk", "evaluate")
 

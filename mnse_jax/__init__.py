@@ -1,7 +1,8 @@
 """mnse_jax: Maximum Next-State Entropy and SAC as one compiled JAX program on Brax/MJX physics.
 
 Public API (imported lazily, so `python -m mnse_jax.train --help` does not load jax or brax):
-`TrainConfig`, `make_trainer`, `run`, `make_env`, and the modules `action_map`, `inverse_dynamics`, `toy`, `envs`.
+`TrainConfig`, `make_trainer`, `Trainer`, `TrainState`, `run`, `RunResult`, `make_env`, and the modules `action_map`,
+`inverse_dynamics`, `toy`, `envs`, `entropy`, `networks`, `stats`, `training`.
 """
 
 from __future__ import annotations
@@ -13,13 +14,14 @@ __version__ = "0.1.0"
 
 _LAZY = {
     "TrainConfig": ("mnse_jax.config", "TrainConfig"),
-    "make_trainer": ("mnse_jax.trainer", "make_trainer"),
-    "Trainer": ("mnse_jax.trainer", "Trainer"),
-    "TrainState": ("mnse_jax.trainer", "TrainState"),
+    "make_trainer": ("mnse_jax.training", "make_trainer"),
+    "Trainer": ("mnse_jax.training.base", "Trainer"),
+    "TrainState": ("mnse_jax.training.off_policy", "TrainState"),
     "run": ("mnse_jax.training.loop", "run"),
+    "RunResult": ("mnse_jax.training.loop", "RunResult"),
     "make_env": ("mnse_jax.envs", "make"),
 }
-_MODULES = ("action_map", "inverse_dynamics", "toy", "envs", "entropy", "networks", "stats")
+_MODULES = ("action_map", "inverse_dynamics", "toy", "envs", "entropy", "networks", "stats", "training")
 
 __all__ = [*_LAZY, *_MODULES]
 

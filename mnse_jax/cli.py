@@ -17,7 +17,7 @@ from omegaconf.errors import OmegaConfBaseException
 from mnse_jax.config import PRESETS, ConfigError, TrainConfig
 
 FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
-CONFIG_FILE = "config.yaml"  # a run directory's saved configuration (written by `mnse_jax.run`)
+CONFIG_FILE = "config.yaml"  # a run directory's saved configuration (written by `mnse_jax.training.loop`)
 # What `run` takes on resume: keys that do not change what the run computes.
 RESUMABLE = frozenset({"resume", "total_steps", "progress", "compile_cache", "parallel_compile"})
 

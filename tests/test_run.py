@@ -13,8 +13,8 @@ import pytest
 
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.metrics import read_metrics
-from mnse_jax.training.programs import commit as run_commit
 from mnse_jax.training.loop import run
+from mnse_jax.training.programs import commit as run_commit
 
 TIMING_KEYS = {"env_steps_per_s", "time_s"}
 TINY = dict(
@@ -72,8 +72,8 @@ def test_parallel_compile_gives_the_same_run_and_resumes(tmp_path):
 
 
 def test_compile_ahead_returns_executables_of_each_program():
+    from mnse_jax.training import make_trainer
     from mnse_jax.training.programs import compile_ahead, compile_trainer, seed_keys
-    from mnse_jax.trainer import make_trainer
 
     config = tiny(seeds=2)
     fns = compile_ahead(compile_trainer(make_trainer(config)), seed_keys(config), threads=2)

@@ -11,8 +11,8 @@ import pytest
 
 from mnse_jax.checkpoint import Checkpointer
 from mnse_jax.config import TrainConfig
+from mnse_jax.training import make_trainer
 from mnse_jax.training.programs import commit
-from mnse_jax.trainer import make_trainer
 
 TINY = dict(env="pointmass", num_envs=8, hidden=(32, 32), total_steps=2_400, learning_starts=400, log_every=400)
 

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mnse_jax.config import ConfigError, TrainConfig
-from mnse_jax.trainer import make_trainer
+from mnse_jax.training import make_trainer
 
 # 8 envs x 0.5 updates per step = 4 updates per vector step: not a multiple of 3, so unroll=3 leaves a remainder.
 TINY = dict(

@@ -1,4 +1,4 @@
-"""PPO's networks and minibatch step as an `Agent` (the on-policy trainer is `mnse_jax.ppo`).
+"""PPO's networks and minibatch step as an `Agent` (the on-policy trainer is `mnse_jax.training.on_policy`).
 
 Policy: a diagonal Gaussian with a state-independent log standard deviation (Stable-Baselines3's MlpPolicy, the
 paper's RL-Zoo baseline); the environment action is the sample clipped to [-1, 1], the log-density is that of the

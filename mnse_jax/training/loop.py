@@ -23,8 +23,9 @@ from mnse_jax.cli import CONFIG_FILE, saved_config
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.interrupt import GracefulInterrupt
 from mnse_jax.metrics import MetricsWriter, drop_records_after, read_metrics
+from mnse_jax.training import make_trainer
+from mnse_jax.training.base import LoopState, Trainer
 from mnse_jax.training.programs import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
-from mnse_jax.trainer import Trainer, TrainState, make_trainer
 
 METRICS_FILE = "metrics.jsonl"
 CURVE_FILE = "learning_curve.png"
@@ -33,7 +34,7 @@ CURVE_FILE = "learning_curve.png"
 @dataclass(frozen=True)
 class RunResult:
     run_dir: Path
-    state: TrainState  # leading seed axis on every leaf
+    state: LoopState  # the trainer's state, leading seed axis on every leaf
     chunks_done: int
     interrupted: bool
 

@@ -1,7 +1,8 @@
 """PPO's compiled training program: vectorized rollouts, GAE and minibatch epochs, all under `lax.scan`.
 
-`make_ppo_trainer(config)` returns the same `Trainer` as `mnse_jax.trainer.make_trainer` (which dispatches here for
-`algo=ppo`), so the host loop (metrics, evaluation, checkpoints, resume, vmapped seeds) is shared. One iteration:
+`make_ppo_trainer(config)` returns a `Trainer` like the off-policy one (`training.make_trainer` dispatches here for
+on-policy algorithms), so the host loop (metrics, evaluation, checkpoints, resume, vmapped seeds) and the env-step
+episode bookkeeping (`base.track_episodes`) are shared. One iteration:
 `ppo_unroll_length` steps of `num_envs` environments, then `ppo_epochs` passes of `ppo_minibatches` minibatches
 over the shuffled rollout; one chunk is `config.steps_per_chunk / ppo_unroll_length` iterations. `prefill` is the
 identity (nothing to collect before learning).
@@ -19,15 +20,25 @@ from dataclasses import dataclass
 
 import jax
 import jax.numpy as jnp
-from brax.envs.base import Env, State
+from brax.envs.base import Env
 from flax import struct
 
-from mnse_jax import normalization
+from mnse_jax import algorithms, normalization
 from mnse_jax.agents.ppo import PPOState, make_ppo_agent
 from mnse_jax.config import TrainConfig
 from mnse_jax.envs import spec
 from mnse_jax.losses.ppo import gae
-from mnse_jax.trainer import Trainer, _strong, make_envs, make_evaluate, scan_chunks, summarize_chunk
+from mnse_jax.training.base import (
+    LoopState,
+    Trainer,
+    discount,
+    loop_fields,
+    make_envs,
+    strong,
+    summarize_chunk,
+    track_episodes,
+)
+from mnse_jax.training.evaluate import make_evaluate
 from mnse_jax.types import Metrics, Transition
 
 OBS_CLIP = 10.0  # VecNormalize's clip_obs
@@ -35,19 +46,12 @@ REWARD_CLIP = 10.0  # VecNormalize's clip_reward
 
 
 @struct.dataclass
-class PPOTrainState:
-    """Everything that evolves during PPO training, for one seed."""
+class PPOTrainState(LoopState):
+    """Everything that evolves during PPO training, for one seed: `LoopState` (`agent` a `PPOState`) and the
+    reward normalization's statistics."""
 
-    agent: PPOState
-    env_state: State  # batched over num_envs
-    obs_stats: normalization.RunningStats
     return_stats: normalization.RunningStats  # (1,)-dim statistics of the discounted return (reward scaling)
     discounted_return: jax.Array  # (num_envs,) running discounted return of each env, reset at episode ends
-    key: jax.Array
-    eval_key: jax.Array  # fixed: evaluation never consumes the training key
-    env_steps: jax.Array  # () int32
-    updates: jax.Array  # () int32, gradient steps
-    episode_return: jax.Array  # (num_envs,) undiscounted, unnormalized return of the running episode
 
 
 @dataclass(frozen=True)
@@ -60,7 +64,7 @@ class PPOTrainer(Trainer):
 
 def make_ppo_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env | None = None) -> PPOTrainer:
     """Build the environments, PPO's networks and the pure training functions for `config` (algo=ppo)."""
-    if config.algo != "ppo":
+    if algorithms.get(config.algo).trainer != "on_policy":
         raise ValueError(f"algo={config.algo!r} is not allowed here; allowed: ppo")
     env, eval_env = make_envs(config, env=env, eval_env=eval_env)
     obs_size, act_size = spec(env)
@@ -77,20 +81,9 @@ def make_ppo_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: E
         return jnp.clip(normalization.normalize(stats, obs), -OBS_CLIP, OBS_CLIP)
 
     def init(key: jax.Array) -> PPOTrainState:
-        agent_key, env_key, eval_key, key = jax.random.split(key, 4)
-        state = PPOTrainState(
-            agent=agent.init(agent_key),
-            env_state=reset_fn(jax.random.split(env_key, n_envs)),
-            obs_stats=normalization.init(obs_size),
-            return_stats=normalization.init(1),
-            discounted_return=jnp.zeros((n_envs,)),
-            key=key,
-            eval_key=eval_key,
-            env_steps=jnp.zeros((), jnp.int32),
-            updates=jnp.zeros((), jnp.int32),
-            episode_return=jnp.zeros((n_envs,)),
-        )
-        return _strong(state)
+        fields = loop_fields(key, agent, reset_fn, n_envs, obs_size)
+        state = PPOTrainState(return_stats=normalization.init(1), discounted_return=jnp.zeros((n_envs,)), **fields)
+        return strong(state)
 
     def env_step(state: PPOTrainState, key: jax.Array) -> tuple[PPOTrainState, tuple[Transition, Metrics]]:
         """Normalize, act, step every env; the transition holds normalized obs and the true next obs."""
@@ -99,7 +92,7 @@ def make_ppo_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: E
         obs_n = norm(obs_stats, obs)
         action, extras = agent.act(state.agent, obs_n, key)  # (E, A)
         nxt = step_fn(state.env_state, action)
-        done, truncation = nxt.done, nxt.info["truncation"]  # (E,), (E,)
+        done = nxt.done  # (E,)
         reward = config.reward_scale * nxt.reward  # (E,)
         discounted = config.gamma * state.discounted_return + reward
         return_stats = state.return_stats
@@ -110,24 +103,17 @@ def make_ppo_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: E
             obs=obs_n,
             action=action,
             reward=reward,
-            discount=1.0 - done * (1.0 - truncation),
+            discount=discount(nxt),
             next_obs=norm(obs_stats, nxt.info["final_obs"]),
             extras={**extras, "done": done},
         )
-        returns = state.episode_return + nxt.reward
+        fields, metrics = track_episodes(state, nxt)
         new_state = state.replace(
-            env_state=nxt,
             obs_stats=obs_stats,
             return_stats=return_stats,
             discounted_return=jnp.where(done > 0, 0.0, discounted),
-            env_steps=state.env_steps + n_envs,
-            episode_return=jnp.where(done > 0, 0.0, returns),
+            **fields,
         )
-        metrics = {
-            "finished_return": jnp.sum(jnp.where(done > 0, returns, 0.0)),
-            "finished_episodes": jnp.sum(done),
-            "redundant_fraction": jnp.mean(nxt.info["redundant_fraction"]),
-        }
         return new_state, (transition, metrics)
 
     def with_advantages(state: PPOTrainState, rollout: Transition) -> Transition:
@@ -168,30 +154,20 @@ def make_ppo_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: E
         state, (data, metrics) = jax.lax.scan(env_step, state.replace(key=key), jax.random.split(rollout_key, unroll))
         return state, (with_advantages(state, data), metrics)
 
-    def iteration(state: PPOTrainState, _: None) -> tuple[PPOTrainState, Metrics]:
-        """One rollout, then the minibatch epochs on it."""
+    def iteration(state: PPOTrainState, _: None) -> tuple[PPOTrainState, tuple[Metrics, Metrics]]:
+        """One rollout, then the minibatch epochs on it; the rollout's per-step and the epochs' mean metrics."""
         key, learn_key = jax.random.split(state.key)
         state, (data, env_metrics) = collect(state.replace(key=key))
         flat = jax.tree.map(lambda x: x.reshape(rollout_size, *x.shape[2:]), data)
         state, learn_metrics = learn(state, flat, learn_key)
-        env_metrics = {
-            "finished_return": jnp.sum(env_metrics["finished_return"]),
-            "finished_episodes": jnp.sum(env_metrics["finished_episodes"]),
-            "redundant_fraction": jnp.mean(env_metrics["redundant_fraction"]),
-        }
-        return state, {**env_metrics, **learn_metrics}
+        return state, (env_metrics, learn_metrics)
 
     def prefill(state: PPOTrainState) -> PPOTrainState:
         return state
 
     def train_chunk(state: PPOTrainState) -> tuple[PPOTrainState, Metrics]:
-        state, metrics = jax.lax.scan(iteration, state, None, length=iterations)
-        return state, summarize_chunk(state, metrics)
-
-    evaluate = make_evaluate(config, eval_env, agent, norm)
-
-    def train(key: jax.Array) -> tuple[PPOTrainState, Metrics]:
-        return scan_chunks(prefill(init(key)), train_chunk, evaluate, config.num_chunks)
+        state, (env_metrics, learn_metrics) = jax.lax.scan(iteration, state, None, length=iterations)
+        return state, summarize_chunk(state, {**env_metrics, **learn_metrics})  # (iterations, unroll), (iterations,)
 
     def rollout(state: PPOTrainState) -> tuple[PPOTrainState, Transition]:
         state, (data, _) = collect(state)
@@ -207,7 +183,6 @@ def make_ppo_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: E
         init=init,
         prefill=prefill,
         train_chunk=train_chunk,
-        evaluate=evaluate,
-        train=train,
+        evaluate=make_evaluate(config, eval_env, agent, norm),
         rollout=rollout,
     )

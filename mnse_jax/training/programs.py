@@ -1,12 +1,13 @@
 """The run's four compiled programs: per-run keys, vmapped and jitted trainer functions, ahead-of-time compilation.
 
-`compile_trainer` vmaps the trainer's pure per-seed functions over the runs (seeds, times coefficients in a
-`bonus_coefs` sweep) and jits them; `compile_ahead` compiles all four concurrently before a run starts. The host
-loop (`mnse_jax.run`) and the benchmark both build their programs here.
+`compile_trainer` vmaps the trainer's pure per-seed functions over the runs (seeds, times the values of a sweep
+such as `bonus_coefs`) and jits them; `compile_ahead` compiles all four concurrently before a run starts. The host
+loop (`training.loop`) and the benchmarks both build their programs here.
 """
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Collection
 from concurrent.futures import ThreadPoolExecutor
@@ -16,14 +17,15 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
+from mnse_jax import algorithms
 from mnse_jax.config import TrainConfig
-from mnse_jax.trainer import Trainer, TrainState
+from mnse_jax.training.base import Trainer
 
 
 def seed_keys(config: TrainConfig) -> jax.Array:
     """(num_runs, 2) keys; seed i of a vmapped run is the same key as a single run with seed + i.
 
-    In a `bonus_coefs` sweep the seeds repeat for every coefficient (coefficient-major, see `TrainConfig.run_seeds`).
+    In a sweep the seeds repeat for every value (coefficient-major, see `TrainConfig.run_seeds`).
     """
     return jnp.stack([jax.random.PRNGKey(s) for s in config.run_seeds])
 
@@ -47,24 +49,39 @@ def commit(tree: Any) -> Any:
     return jax.device_put(tree, jax.devices()[0])
 
 
+def run_sweep_values(config: TrainConfig) -> dict[str, tuple[float, ...]]:
+    """Agent-state leaf -> its value in each run, for every sweep of `config.algo` that `config` sets.
+
+    The registry's `sweeps` maps a configuration key (dotted for a section's key) to the leaf it sets; a sweep's
+    values repeat for every seed, coefficient-major like `TrainConfig.run_seeds` (run i: values[i // seeds]).
+    """
+    per_run = {}
+    for key, leaf in algorithms.get(config.algo).sweeps.items():
+        values = functools.reduce(getattr, key.split("."), config)
+        if values:
+            per_run[leaf] = tuple(float(v) for v in values for _ in range(config.seeds))
+    return per_run
+
+
 def _init_runs(trainer: Trainer) -> Any:
-    """`init(keys)` of every run: in a `bonus_coefs` sweep run i's agent gets its own `bonus_coef` leaf."""
-    coefs = trainer.config.run_bonus_coefs
-    if coefs is None:
+    """`init(keys)` of every run: in a sweep, run i's agent gets its own value of each swept leaf."""
+    sweeps = run_sweep_values(trainer.config)
+    if not sweeps:
         return jax.vmap(trainer.init)
 
-    def init_with_coef(key: jax.Array, coef: jax.Array) -> TrainState:
+    def init_run(key: jax.Array, leaves: dict[str, jax.Array]) -> Any:
         state = trainer.init(key)
-        return state.replace(agent=state.agent.replace(bonus_coef=coef))
+        return state.replace(agent=state.agent.replace(**leaves))
 
-    per_run = jnp.asarray(coefs, jnp.float32)  # (num_runs,)
-    return lambda keys: jax.vmap(init_with_coef)(keys, per_run)
+    per_run = {leaf: jnp.asarray(values, jnp.float32) for leaf, values in sweeps.items()}  # each (num_runs,)
+    return lambda keys: jax.vmap(init_run)(keys, per_run)
 
 
 _NAMES = ("init", "prefill", "chunk", "evaluate")
 
 
 def compile_trainer(trainer: Trainer) -> Compiled:
+    """The trainer's four functions vmapped over the runs of its configuration and jitted."""
     return Compiled(
         init=jax.jit(_init_runs(trainer)),
         prefill=jax.jit(jax.vmap(trainer.prefill), donate_argnums=0),
