@@ -40,6 +40,7 @@ def test_sample_only_from_filled_rows():
     np.testing.assert_array_equal(batch["x"][:, 0], ids)
 
 
+@pytest.mark.perf
 def test_add_is_in_place_in_compiled_program():
     """The insert lowers to one scatter (no full-buffer copy such as a concatenate or a roll of 1000 rows)."""
     buf = buffer_lib.init({"x": jnp.zeros(2), "id": jnp.zeros(())}, capacity=1000)

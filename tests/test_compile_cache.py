@@ -79,7 +79,7 @@ def test_cli_rejects_a_cache_path_under_a_file_in_one_line(tmp_path):
 
 def test_enable_compile_cache_leaves_a_configured_directory_alone(tmp_path):
     configured = jax.config.jax_compilation_cache_dir
-    assert configured  # conftest.py set it for the test session
+    assert configured  # conftest.py set it for every test
     assert enable_compile_cache(str(tmp_path / "other")) is False
     assert enable_compile_cache(None) is False
     assert jax.config.jax_compilation_cache_dir == configured and not (tmp_path / "other").exists()

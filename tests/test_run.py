@@ -212,3 +212,35 @@ def test_cli_resume_starts_from_the_saved_configuration(tmp_path):
     assert same.replace(resume=None) == saved
     longer = parse_args([f"resume={tmp_path}", "total_steps=1600", "progress=false"])
     assert (longer.total_steps, longer.learning_starts, longer.hidden) == (1600, saved.learning_starts, saved.hidden)
+
+
+def test_an_off_policy_checkpoint_written_before_the_training_package_restores(tmp_path):
+    """tests/data/old_form_run was written by the code before `mnse_jax.training`: its state restores as is."""
+    import shutil
+    from pathlib import Path
+
+    from mnse_jax.checkpoint import Checkpointer
+    from mnse_jax.training import make_trainer
+    from mnse_jax.training.loop import load_config
+    from mnse_jax.training.programs import seed_keys
+
+    old = shutil.copytree(Path(__file__).parent / "data" / "old_form_run", tmp_path / "old")
+    config = load_config(old)
+    trainer = make_trainer(config)
+    with Checkpointer(old / "checkpoints") as ckpt:
+        step = ckpt.latest_step()
+        state = ckpt.restore(step, jax.eval_shape(jax.vmap(trainer.init), seed_keys(config)))
+    record = read_metrics(old / "metrics.jsonl")[step - 1]
+    assert record["chunk"] == step and int(state.env_steps[0]) == record["env_steps"]
+    assert int(state.updates[0]) == record["updates"]
+
+
+def test_sweep_values_come_from_the_registry():
+    """Each swept agent leaf gets its value per run, coefficient-major; algorithms without the sweep get none."""
+    from mnse_jax.training.programs import run_sweep_values
+
+    config = tiny(algo="noveld", seeds=2, bonus_coefs=(0.01, 0.5))
+    assert run_sweep_values(config) == {"bonus_coef": (0.01, 0.01, 0.5, 0.5)}
+    assert len(config.run_seeds) == 4
+    assert run_sweep_values(tiny(algo="noveld", seeds=2)) == {}
+    assert run_sweep_values(tiny(algo="sac")) == {}

@@ -66,18 +66,25 @@ def test_termination_on_onestep_stores_discount_zero():
 
 
 def test_train_chunk_traces_once_including_after_restore(tmp_path):
+    """Python traces counted by a side effect: one for fresh chunks and for a checkpoint restored from disk."""
     trainer = make_trainer(tiny())
-    chunk = jax.jit(trainer.train_chunk)
+    traces = []
+
+    def counted_chunk(state):
+        traces.append(1)  # runs only while jax traces the function
+        return trainer.train_chunk(state)
+
+    chunk = jax.jit(counted_chunk)
     state = jax.jit(trainer.prefill)(jax.jit(trainer.init)(jax.random.PRNGKey(0)))
     state = commit(state)  # restored arrays are committed to a device; so is the host loop's state
     for _ in range(3):
         state, _ = chunk(state)
-    assert chunk._cache_size() == 1
+    assert len(traces) == 1
     with Checkpointer(tmp_path) as ckpt:
         ckpt.save(1, state)
         restored = ckpt.restore(1, jax.eval_shape(trainer.init, jax.random.PRNGKey(0)))
     chunk(restored)
-    assert chunk._cache_size() == 1
+    assert len(traces) == 1
 
 
 def test_same_seed_same_metrics_different_seed_differs():
@@ -130,6 +137,7 @@ def test_redundant_fraction_reported_under_actuator(actuator):
     assert 0.2 < frac <= 1.0  # far from 0: with eap 0.3, 70% of a uniform action range is redundant
 
 
+@pytest.mark.perf
 def test_compiled_chunk_writes_the_buffer_in_place():
     """In the optimized program every buffer-sized value is a scatter into the (aliased) input: no full copy."""
     config = tiny(buffer_size=2_345, total_steps=4_000)
@@ -165,6 +173,7 @@ def test_evaluation_on_an_auto_resetting_env_equals_the_default_eval_env():
     assert float(got["eval/episode_length"]) == 1.0  # onestep: every episode ends after its first step
 
 
+@pytest.mark.perf
 def test_mnse_update_lowers_without_gather_or_scatter():
     """The action map and the inverse-dynamics likelihood use masked sums: no scatter-add in the gradient."""
     from mnse_jax.agents import make_agent
@@ -182,3 +191,42 @@ def test_mnse_update_lowers_without_gather_or_scatter():
     state = agent.init(jax.random.PRNGKey(0))
     hlo = jax.jit(agent.update).lower(state, batch, jax.random.PRNGKey(1)).as_text()
     assert "scatter" not in hlo and "gather" not in hlo
+
+
+def test_episode_bookkeeping_of_one_env_step():
+    """`track_episodes`, shared by both trainers: returns reset where an episode ended, finished ones counted."""
+    from types import SimpleNamespace
+
+    from mnse_jax.training.base import track_episodes
+
+    state = SimpleNamespace(episode_return=jnp.array([1.0, 2.0, 3.0]), env_steps=jnp.array(30, jnp.int32))
+    nxt = SimpleNamespace(
+        done=jnp.array([0.0, 1.0, 1.0]),
+        reward=jnp.array([0.5, 0.25, -1.0]),
+        info={"redundant_fraction": jnp.array([0.0, 0.5, 1.0])},
+    )
+    fields, metrics = track_episodes(state, nxt)
+    assert fields["env_state"] is nxt and int(fields["env_steps"]) == 33
+    np.testing.assert_allclose(fields["episode_return"], [1.5, 0.0, 0.0])
+    np.testing.assert_allclose(metrics["finished_return"], 2.25 + 2.0)
+    assert float(metrics["finished_episodes"]) == 2.0
+    np.testing.assert_allclose(metrics["redundant_fraction"], 0.5)
+
+
+def test_off_policy_state_keeps_the_checkpointed_field_order():
+    """The fields (and so the pytree) of every off-policy checkpoint written so far."""
+    import dataclasses
+
+    from mnse_jax.training.off_policy import TrainState
+
+    assert [f.name for f in dataclasses.fields(TrainState)] == [
+        "agent",
+        "buffer",
+        "env_state",
+        "obs_stats",
+        "key",
+        "eval_key",
+        "env_steps",
+        "updates",
+        "episode_return",
+    ]

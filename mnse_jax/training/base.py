@@ -59,8 +59,6 @@ class Trainer:
     env: Env
     eval_env: Env
     agent: Agent
-    obs_size: int
-    act_size: int
     init: Callable[[jax.Array], Any]
     """key -> initial state (networks, reset environments, and the trainer's own fields)."""
     prefill: Callable[[Any], Any]

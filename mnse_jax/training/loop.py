@@ -87,7 +87,7 @@ def enable_compile_cache(path: str | None) -> bool:
     Limitation: JAX opens the cache once per process, at the first compilation that finds a directory set, and
     keeps that directory until `jax.experimental.compilation_cache.compilation_cache.reset_cache()`; setting another
     one later in the same process is ignored. Call this before compiling what should be cached (`run` calls it
-    first thing); in a notebook, the first `run` picks the directory for the whole session.
+    first thing); in a notebook, the first `run` picks the directory for the kernel's lifetime.
 
     Raises ConfigError (one line naming `compile_cache=...`) if the directory cannot be created.
     """

@@ -1,0 +1,150 @@
+"""The package's shape: no import cycle among its modules, no module over ~300 lines, the documented API imports."""
+
+from __future__ import annotations
+
+import ast
+import importlib
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "mnse_jax"
+MAX_LINES = 300
+# Modules allowed over MAX_LINES, each with the reason it is not split (yet).
+LONG_MODULES: dict[str, str] = {
+    "config.py": "the flat TrainConfig with a help text per field; being split into per-algorithm sections",
+}
+
+
+def module_name(path: Path) -> str:
+    parts = path.relative_to(PACKAGE.parent).with_suffix("").parts
+    return ".".join(parts[:-1] if parts[-1] == "__init__" else parts)
+
+
+MODULES = {module_name(p): p for p in sorted(PACKAGE.rglob("*.py"))}
+
+
+def is_type_checking(node: ast.If) -> bool:
+    test = node.test
+    return (isinstance(test, ast.Name) and test.id == "TYPE_CHECKING") or (
+        isinstance(test, ast.Attribute) and test.attr == "TYPE_CHECKING"
+    )
+
+
+def imported_modules(module: str, node: ast.Import | ast.ImportFrom) -> set[str]:
+    """The package's modules that `node` (in `module`) imports: `from a import b` is `a.b` if that is a module."""
+    if isinstance(node, ast.Import):
+        names = {alias.name for alias in node.names}
+    else:
+        package = module if MODULES[module].name == "__init__.py" else module.rpartition(".")[0]
+        base = node.module or ""
+        if node.level:
+            package = ".".join(package.split(".")[: len(package.split(".")) - node.level + 1])
+            base = f"{package}.{base}" if base else package
+        names = {f"{base}.{alias.name}" if f"{base}.{alias.name}" in MODULES else base for alias in node.names}
+    return {name for name in names if name in MODULES}
+
+
+def import_graph(*, function_level: bool) -> dict[str, set[str]]:
+    """Module -> the package's modules it imports at module level (and inside functions, if `function_level`).
+
+    Imports under `if TYPE_CHECKING:` never run and are left out; a package's `__init__` that a submodule's import
+    runs first is not an edge (it is the parent, not an import of the code).
+    """
+    graph: dict[str, set[str]] = {}
+    for module, path in MODULES.items():
+        edges: set[str] = set()
+
+        def visit(nodes: list[ast.stmt], top: bool, module: str = module, edges: set[str] = edges) -> None:
+            for node in nodes:
+                if isinstance(node, ast.Import | ast.ImportFrom) and (top or function_level):
+                    edges |= imported_modules(module, node)
+                elif isinstance(node, ast.If) and is_type_checking(node):
+                    continue
+                inner_top = top and not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda)
+                for field in ("body", "orelse", "finalbody", "handlers"):
+                    visit(getattr(node, field, []), inner_top)
+
+        visit(ast.parse(path.read_text()).body, True)
+        graph[module] = edges - {module}
+    return graph
+
+
+def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """Every strongly connected component of more than one module (Tarjan), each sorted."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    found: list[list[str]] = []
+
+    def connect(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        for w in graph[v]:
+            if w not in index:
+                connect(w)
+                low[v] = min(low[v], low[w])
+            elif w in stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while (w := stack.pop()) != v:
+                component.append(w)
+            if component:
+                found.append(sorted([v, *component]))
+
+    for v in graph:
+        if v not in index:
+            connect(v)
+    return found
+
+
+def test_the_cycle_finder_finds_a_cycle():
+    assert cycles({"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}) == [["a", "b", "c"]]
+    assert cycles({"a": {"b"}, "b": set()}) == []
+
+
+def test_the_graph_sees_the_package_imports():
+    graph = import_graph(function_level=False)
+    assert "mnse_jax.training.base" in graph["mnse_jax.training.off_policy"]
+    assert "mnse_jax.normalization" in graph["mnse_jax.training.base"]  # `from mnse_jax import normalization`
+    assert "mnse_jax.training.loop" not in graph["mnse_jax.train"]  # imported inside main() only
+    assert "mnse_jax.training.loop" in import_graph(function_level=True)["mnse_jax.train"]
+
+
+@pytest.mark.parametrize("function_level", [False, True], ids=["module-level", "with-function-level"])
+def test_no_import_cycle_in_the_package(function_level):
+    """Module-level imports form no cycle; neither do they with the imports inside functions (none hides one)."""
+    assert cycles(import_graph(function_level=function_level)) == []
+
+
+def test_no_module_over_300_lines():
+    lengths = {str(p.relative_to(PACKAGE)): len(p.read_text().splitlines()) for p in MODULES.values()}
+    long = {name: n for name, n in lengths.items() if n > MAX_LINES and name not in LONG_MODULES}
+    assert not long, f"modules over {MAX_LINES} lines: {long}"
+
+
+def test_documented_public_api_imports():
+    from mnse_jax import RunResult, TrainConfig, Trainer, TrainState, make_env, make_trainer, run
+    from mnse_jax.training import make_trainer as training_make_trainer
+    from mnse_jax.training import run as training_run
+
+    assert callable(make_trainer) and callable(run) and callable(make_env)
+    assert training_run is run and training_make_trainer is make_trainer
+    assert TrainConfig().algo and Trainer and TrainState and RunResult
+    import mnse_jax
+
+    for name in ("forward", "inverse", "log_det_jacobian"):
+        assert callable(getattr(mnse_jax.action_map, name)), name
+    for name in ("make", "saturation", "deadzone"):
+        assert callable(getattr(mnse_jax.envs, name)), name
+    assert mnse_jax.toy.__name__ == "mnse_jax.toy"
+    for name in mnse_jax.__all__:
+        assert getattr(mnse_jax, name) is not None, name
+    with pytest.raises(AttributeError, match="no attribute 'nope'"):
+        mnse_jax.nope  # noqa: B018
+
+
+def test_every_module_imports():
+    for module in MODULES:
+        importlib.import_module(module)
