@@ -149,13 +149,5 @@ def make_off_policy_trainer(config: TrainConfig, *, env: Env | None = None, eval
         state, metrics = jax.lax.scan(body, state, None, length=config.steps_per_chunk)
         return state, summarize_chunk(state, metrics)
 
-    return Trainer(
-        config=config,
-        env=env,
-        eval_env=eval_env,
-        agent=agent,
-        init=init,
-        prefill=prefill,
-        train_chunk=train_chunk,
-        evaluate=make_evaluate(config, eval_env, agent, norm),
-    )
+    evaluate = make_evaluate(config, eval_env, agent, norm)
+    return Trainer(config, env, eval_env, agent, init=init, prefill=prefill, train_chunk=train_chunk, evaluate=evaluate)

@@ -173,14 +173,15 @@ def make_ppo_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: E
         state, (data, _) = collect(state)
         return state, data
 
+    evaluate = make_evaluate(config, eval_env, agent, norm)
     return PPOTrainer(
-        config=config,
-        env=env,
-        eval_env=eval_env,
-        agent=agent,
+        config,
+        env,
+        eval_env,
+        agent,
         init=init,
         prefill=prefill,
         train_chunk=train_chunk,
-        evaluate=make_evaluate(config, eval_env, agent, norm),
+        evaluate=evaluate,
         rollout=rollout,
     )
