@@ -27,8 +27,8 @@ from mnse_jax.cli import parse_args
 from mnse_jax.config import TrainConfig
 from mnse_jax.metrics import read_metrics
 from mnse_jax.provenance import provenance
-from mnse_jax.run import load_config, run
 from mnse_jax.stats import summarize
+from mnse_jax.training.loop import load_config, run
 
 COEFS = (5e-3, 1.5e-2, 5e-2, 1.5e-1, 5e-1)
 SMOKE = (  # seconds on a CPU: pointmass, tiny networks, a few chunks

@@ -16,7 +16,7 @@ import pytest
 
 from mnse_jax.cli import parse_args
 from mnse_jax.config import ConfigError, TrainConfig
-from mnse_jax.run import enable_compile_cache, load_config, resumed_config, save_config
+from mnse_jax.training.loop import enable_compile_cache, load_config, resumed_config, save_config
 
 TINY = (
     "preset=smoke",
@@ -79,7 +79,7 @@ def test_cli_rejects_a_cache_path_under_a_file_in_one_line(tmp_path):
 
 def test_enable_compile_cache_leaves_a_configured_directory_alone(tmp_path):
     configured = jax.config.jax_compilation_cache_dir
-    assert configured  # conftest.py set it for the test session
+    assert configured  # conftest.py set it for every test
     assert enable_compile_cache(str(tmp_path / "other")) is False
     assert enable_compile_cache(None) is False
     assert jax.config.jax_compilation_cache_dir == configured and not (tmp_path / "other").exists()

@@ -24,12 +24,11 @@ from mnse_jax.checkpoint import Checkpointer
 from mnse_jax.cli import help_text, parse_args
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.metrics import read_metrics
-from mnse_jax.programs import seed_keys
-from mnse_jax.run import run
 from mnse_jax.train import main
-from mnse_jax.trainer import make_trainer
-from mnse_jax.training import guard
+from mnse_jax.training import guard, make_trainer
 from mnse_jax.training.failures import Diverged
+from mnse_jax.training.loop import run
+from mnse_jax.training.programs import seed_keys
 
 TINY = dict(
     env="pointmass",

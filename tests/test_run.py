@@ -13,8 +13,8 @@ import pytest
 
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.metrics import read_metrics
-from mnse_jax.programs import commit as run_commit
-from mnse_jax.run import run
+from mnse_jax.training.loop import run
+from mnse_jax.training.programs import commit as run_commit
 
 TIMING_KEYS = {"env_steps_per_s", "time_s"}
 TINY = dict(
@@ -55,7 +55,7 @@ def test_resume_equals_uninterrupted_run(tmp_path):
 
 def test_parallel_compile_gives_the_same_run_and_resumes(tmp_path):
     """Executables compiled ahead in threads train bit for bit like the lazily jitted ones, also after a resume."""
-    from mnse_jax.programs import parallel_compile_on
+    from mnse_jax.training.programs import parallel_compile_on
 
     config = tiny(seeds=2)
     assert not parallel_compile_on(config)  # null: off on the CPU backend
@@ -73,8 +73,8 @@ def test_parallel_compile_gives_the_same_run_and_resumes(tmp_path):
 
 
 def test_compile_ahead_returns_executables_of_each_program():
-    from mnse_jax.programs import compile_ahead, compile_trainer, seed_keys
-    from mnse_jax.trainer import make_trainer
+    from mnse_jax.training import make_trainer
+    from mnse_jax.training.programs import compile_ahead, compile_trainer, seed_keys
 
     config = tiny(seeds=2)
     fns = compile_ahead(compile_trainer(make_trainer(config)), seed_keys(config), threads=2)
@@ -205,7 +205,7 @@ def test_cli_resume_starts_from_the_saved_configuration(tmp_path):
     """`resume=DIR` alone finishes the saved run; a resumable key given with it is checked against the saved
     values (a short smoke run extended to 1600 steps is valid, though the default learning_starts is 10000)."""
     from mnse_jax.cli import parse_args
-    from mnse_jax.run import save_config
+    from mnse_jax.training.loop import save_config
 
     saved = tiny(total_steps=800)
     save_config(saved, tmp_path / "config.yaml")
@@ -213,3 +213,35 @@ def test_cli_resume_starts_from_the_saved_configuration(tmp_path):
     assert same.replace(resume=None) == saved
     longer = parse_args([f"resume={tmp_path}", "total_steps=1600", "progress=false"])
     assert (longer.total_steps, longer.learning_starts, longer.hidden) == (1600, saved.learning_starts, saved.hidden)
+
+
+def test_an_off_policy_checkpoint_written_before_the_training_package_restores(tmp_path):
+    """tests/data/old_form_run was written by the code before `mnse_jax.training`: its state restores as is."""
+    import shutil
+    from pathlib import Path
+
+    from mnse_jax.checkpoint import Checkpointer
+    from mnse_jax.training import make_trainer
+    from mnse_jax.training.loop import load_config
+    from mnse_jax.training.programs import seed_keys
+
+    old = shutil.copytree(Path(__file__).parent / "data" / "old_form_run", tmp_path / "old")
+    config = load_config(old)
+    trainer = make_trainer(config)
+    with Checkpointer(old / "checkpoints") as ckpt:
+        step = ckpt.latest_step()
+        state = ckpt.restore(step, jax.eval_shape(jax.vmap(trainer.init), seed_keys(config)))
+    record = read_metrics(old / "metrics.jsonl")[step - 1]
+    assert record["chunk"] == step and int(state.env_steps[0]) == record["env_steps"]
+    assert int(state.updates[0]) == record["updates"]
+
+
+def test_sweep_values_come_from_the_registry():
+    """Each swept agent leaf gets its value per run, coefficient-major; algorithms without the sweep get none."""
+    from mnse_jax.training.programs import run_sweep_values
+
+    config = tiny(algo="noveld", seeds=2, bonus_coefs=(0.01, 0.5))
+    assert run_sweep_values(config) == {"bonus_coef": (0.01, 0.01, 0.5, 0.5)}
+    assert len(config.run_seeds) == 4
+    assert run_sweep_values(tiny(algo="noveld", seeds=2)) == {}
+    assert run_sweep_values(tiny(algo="sac")) == {}

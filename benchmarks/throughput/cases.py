@@ -18,8 +18,9 @@ from mnse_jax.agents import make_agent
 from mnse_jax.config import TrainConfig
 from mnse_jax.envs import make as make_env
 from mnse_jax.envs import spec
-from mnse_jax.programs import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
-from mnse_jax.trainer import make_trainer, make_update_agent
+from mnse_jax.training import make_trainer
+from mnse_jax.training.off_policy import make_update_agent
+from mnse_jax.training.programs import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
 from mnse_jax.types import Transition
 
 

@@ -25,11 +25,11 @@ from mnse_jax.cli import CONFIG_FILE, saved_config
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.interrupt import GracefulInterrupt
 from mnse_jax.metrics import MetricsWriter, drop_records_after, read_metrics
-from mnse_jax.programs import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
-from mnse_jax.trainer import Trainer, TrainState, make_trainer
-from mnse_jax.training import guard
+from mnse_jax.training import guard, make_trainer
+from mnse_jax.training.base import LoopState, Trainer
 from mnse_jax.training.failures import run_errors, start_errors
 from mnse_jax.training.lock import RunLock
+from mnse_jax.training.programs import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
 
 METRICS_FILE = "metrics.jsonl"
 CURVE_FILE = "learning_curve.png"
@@ -38,7 +38,7 @@ CURVE_FILE = "learning_curve.png"
 @dataclass(frozen=True)
 class RunResult:
     run_dir: Path
-    state: TrainState  # leading seed axis on every leaf
+    state: LoopState  # the trainer's state, leading seed axis on every leaf
     chunks_done: int
     interrupted: bool
     stop_signal: int | None = None  # the signal that interrupted the run (SIGINT, SIGTERM), if it was
@@ -92,7 +92,7 @@ def enable_compile_cache(path: str | None) -> bool:
     Limitation: JAX opens the cache once per process, at the first compilation that finds a directory set, and
     keeps that directory until `jax.experimental.compilation_cache.compilation_cache.reset_cache()`; setting another
     one later in the same process is ignored. Call this before compiling what should be cached (`run` calls it
-    first thing); in a notebook, the first `run` picks the directory for the whole session.
+    first thing); in a notebook, the first `run` picks the directory for the kernel's lifetime.
 
     Raises ConfigError (one line naming `compile_cache=...`) if the directory cannot be created.
     """
