@@ -30,7 +30,7 @@ def assert_trees_equal(a, b) -> None:
 
 def test_sac_learns_pointmass_past_threshold():
     """Random actions return ~27 and a PD controller ~93 (see mnse_jax/envs/pointmass.py); 70 means learned."""
-    config = TrainConfig.from_preset("smoke", env="pointmass")
+    config = TrainConfig.from_preset("smoke", algo="sac", env="pointmass")
     _, metrics = jax.jit(make_trainer(config).train)(jax.random.PRNGKey(0))
     returns = np.asarray(metrics["eval/episode_return"])
     assert returns[0] < 60
