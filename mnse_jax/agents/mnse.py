@@ -39,8 +39,15 @@ class MNSEState:
     theta_opt: PyTree
     inverse: PyTree
     inverse_opt: PyTree
-    model: PyTree = None  # forward model g(s, a) of theta_estimator=model; None (no leaves) otherwise
-    model_opt: PyTree = None
+
+
+@struct.dataclass
+class MNSEModelState(MNSEState):
+    """`MNSEState` plus the forward model g(s, a) of `theta_estimator=model` (a subclass, so that the state of
+    the other estimators keeps its pytree and their checkpoints restore)."""
+
+    model: PyTree
+    model_opt: PyTree
 
 
 def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
@@ -101,16 +108,17 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         theta = action_map.init_theta(act_size, config.mapping_bins)
         obs = jnp.zeros((1, obs_size))
         inverse = inverse_net.init(inverse_key, obs, obs)
-        model = model_net.init(jax.random.fold_in(inverse_key, 1), obs, jnp.zeros((1, act_size))) if use_model else None
-        return MNSEState(
+        parts = dict(
             sac=sac.init(sac_key),
             theta=theta,
             theta_opt=theta_tx.init(theta),
             inverse=inverse,
             inverse_opt=inverse_tx.init(inverse),
-            model=model,
-            model_opt=model_tx.init(model) if use_model else None,
         )
+        if not use_model:
+            return MNSEState(**parts)
+        model = model_net.init(jax.random.fold_in(inverse_key, 1), obs, jnp.zeros((1, act_size)))
+        return MNSEModelState(**parts, model=model, model_opt=model_tx.init(model))
 
     def act(state: MNSEState, obs: jax.Array, key: jax.Array) -> tuple[jax.Array, dict[str, jax.Array]]:
         e, _ = sac.sample(state.sac.policy, obs, key)  # (B, A) inner action
@@ -133,11 +141,12 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         # 2. Action map along the chosen estimator, with the updated p_inv (and forward model).
         logits = inverse_net.apply(inverse, batch.obs, batch.next_obs)  # (B, A, M)
         log_pinv = inverse_dynamics.log_prob(logits, e)  # (B,)
-        model, model_opt, model_metrics = state.model, state.model_opt, {}
+        model_parts, model_metrics = {}, {}
         if use_model:
             model, model_opt, _, model_metrics = model_step(
                 state.model, state.model_opt, batch.obs, batch.action, batch.next_obs
             )
+            model_parts = {"model": model, "model_opt": model_opt}
             theta, theta_opt, _, _ = theta_step(state.theta, state.theta_opt, e, batch, inverse, model)
         else:
             theta, theta_opt, _, _ = theta_step(
@@ -159,16 +168,8 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
             "slope_min": jnp.min(k),
             "slope_max": jnp.max(k),
         }
-        new_state = MNSEState(
-            sac=sac_state,
-            theta=theta,
-            theta_opt=theta_opt,
-            inverse=inverse,
-            inverse_opt=inverse_opt,
-            model=model,
-            model_opt=model_opt,
-        )
-        return new_state, metrics
+        parts = dict(sac=sac_state, theta=theta, theta_opt=theta_opt, inverse=inverse, inverse_opt=inverse_opt)
+        return state.replace(**parts, **model_parts), metrics
 
     return Agent(init=init, act=act, mode=act_mode, random_act=random_act, update=update)
 
