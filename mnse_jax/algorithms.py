@@ -3,7 +3,8 @@
 An entry names its agent factory, the trainer that runs it, the configuration sections it reads, the agent-state
 leaves a sweep may set per run, and its extra per-step diagnostics. Factories are `"module:function"` strings,
 imported only when used, so one algorithm's dependencies never load for another (and `--help` loads no jax).
-Adding an algorithm: its agent module (and losses), one `Algorithm` entry here, and its config section.
+Adding an algorithm: its agent module (and losses), one `Algorithm` entry here, and its config section (a frozen
+dataclass in `mnse_jax/sections.py`, added to `SECTIONS` and as a field of `TrainConfig`).
 """
 
 from __future__ import annotations
@@ -26,7 +27,11 @@ class Algorithm:
     sections: tuple[str, ...] = ()
     """Configuration sections it reads (a key of any other section is an error with this algorithm)."""
     sweeps: Mapping[str, str] = field(default_factory=dict)
-    """Sweep key of the configuration -> the scalar leaf of the agent state that each run of the sweep sets."""
+    """Dotted configuration key of a sweep's values -> the scalar leaf of the agent state each run sets.
+
+    `{"noveld.coefs": "bonus_coef"}`: with `noveld.coefs=[a, b]`, run i's agent gets `bonus_coef = coefs[i // seeds]`
+    (`TrainConfig.sweep`, `TrainConfig.run_sweep_values`); the key's field is a tuple of floats or None (no sweep).
+    """
     step_metrics: str | None = None
     """`"module:function"` of `(extras, config) -> metrics`: per-step diagnostics from the agent's action extras."""
 
@@ -53,14 +58,14 @@ ALGORITHMS: dict[str, Algorithm] = {
             "off_policy",
             "mnse_jax.agents.noveld:make_noveld",
             sections=("sac", "noveld"),
-            sweeps={"bonus_coefs": "bonus_coef"},
+            sweeps={"noveld.coefs": "bonus_coef"},
         ),
         Algorithm(
             "minred",
             "off_policy",
             "mnse_jax.agents.minred:make_minred",
             sections=("sac", "minred"),
-            sweeps={"bonus_coefs": "bonus_coef"},
+            sweeps={"minred.coefs": "bonus_coef"},
         ),
         Algorithm("ppo", "on_policy", "mnse_jax.agents.ppo:make_ppo_agent", sections=("ppo",)),
     )

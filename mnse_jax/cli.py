@@ -1,7 +1,9 @@
-"""`key=value` command-line overrides, parsed and type-checked by OmegaConf against `TrainConfig`.
+"""`key=value` command-line overrides, parsed and type-checked by OmegaConf against `TrainConfig`; run directories'
+`config.yaml` (written in the nested form, read in the nested or the earlier flat form).
 
-The preset is applied first, then the other keys in the order given. Every failure is a `ConfigError` with a
-one-line message that names the bad key or value and what is allowed.
+Top-level keys are flat (`env=ant`), a section's keys dotted (`mnse.theta_lr=1e-4`). The preset is applied first
+(its sections that the algorithm reads), then the other keys in the order given. Every failure is a `ConfigError`
+with a one-line message that names the bad key or value and what is allowed.
 """
 
 from __future__ import annotations
@@ -14,10 +16,14 @@ from typing import Any
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
-from mnse_jax.config import PRESETS, ConfigError, TrainConfig
+from mnse_jax import algorithms
+from mnse_jax.config import _TOP as FIELDS
+from mnse_jax.config import PRESETS, SECTIONS, ConfigError, TrainConfig, as_dict, unused_section_error
+from mnse_jax.config_compat import RENAMED, is_old_form, translate
+from mnse_jax.presets import preset_values
+from mnse_jax.sections import section_fields
 
-FIELDS = {f.name: f for f in dataclasses.fields(TrainConfig)}
-CONFIG_FILE = "config.yaml"  # a run directory's saved configuration (written by `mnse_jax.run`)
+CONFIG_FILE = "config.yaml"  # a run directory's saved configuration (written by the host loop)
 # What `run` takes on resume: keys that do not change what the run computes.
 RESUMABLE = frozenset({"resume", "total_steps", "progress", "compile_cache", "parallel_compile"})
 
@@ -37,24 +43,35 @@ def _type_name(tp: Any) -> str:
     return names.get(text, text)
 
 
+def _field_lines(key: str, f: dataclasses.Field) -> list[str]:
+    default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
+    shown = "null" if default is None else (list(default) if isinstance(default, tuple) else default)
+    head = f"  {key}={shown}"
+    wrapped = textwrap.wrap(f"{f.metadata['help']} [{_type_name(f.type)}]", 70)
+    if len(head) >= 34:
+        return [head, *(f"{'':<34}{w}" for w in wrapped)]
+    return [f"{head:<34}{wrapped[0]}", *(f"{'':<34}{w}" for w in wrapped[1:])]
+
+
 def help_text() -> str:
-    """Every key with its type, default and meaning."""
+    """Every key with its type, default and meaning: the top-level keys, then one block per section."""
     lines = [
         "usage: python -m mnse_jax.train [key=value ...]",
         "",
-        "Train SAC or MNSE on a Brax/MJX environment with a nonlinear actuator, e.g.",
-        "  python -m mnse_jax.train env=ant eap=0.4 algo=mnse seeds=3",
+        "Train SAC, MNSE or a baseline on a Brax/MJX environment with a nonlinear actuator, e.g.",
+        "  python -m mnse_jax.train env=ant eap=0.4 algo=mnse seeds=3 mnse.theta_lr=1e-4",
         f"Presets ({', '.join(PRESETS)}) set several keys at once; keys given after them win.",
         "",
         "keys:",
     ]
-    for f in dataclasses.fields(TrainConfig):
-        default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
-        shown = "null" if default is None else (list(default) if isinstance(default, tuple) else default)
-        head = f"  {f.name}={shown}"
-        wrapped = textwrap.wrap(f"{f.metadata['help']} [{_type_name(f.type)}]", 70)
-        lines.append(f"{head:<34}{wrapped[0]}")
-        lines.extend(f"{'':<34}{w}" for w in wrapped[1:])
+    for name, f in FIELDS.items():
+        lines.extend(_field_lines(name, f))
+    for name, cls in SECTIONS.items():
+        users = [a.name for a in algorithms.ALGORITHMS.values() if name in a.sections]
+        lines += ["", f"{name} section: {(cls.__doc__ or '').strip()} [read by: {', '.join(users)}]"]
+        for fname, f in section_fields(name).items():
+            lines.extend(_field_lines(f"{name}.{fname}", f))
+    lines += ["", "A key of a section that the chosen algorithm does not read is an error."]
     return "\n".join(lines)
 
 
@@ -63,17 +80,81 @@ def _split(arg: str) -> tuple[str, str]:
     if not sep or not key:
         raise ConfigError(f"argument {arg!r} is not of the form key=value; see --help for the keys")
     key = key.lstrip("+")
-    if key not in FIELDS:
-        raise ConfigError(f"unknown key {key!r}; allowed keys: {', '.join(FIELDS)}")
+    section, dot, name = key.partition(".")
+    if dot and section in SECTIONS:
+        if name not in section_fields(section):
+            raise ConfigError(f"unknown key {key}; keys of {section}: {', '.join(section_fields(section))}")
+    elif key in RENAMED:
+        raise ConfigError(f"{key} is now {RENAMED[key]}")
+    elif key not in FIELDS:
+        raise ConfigError(
+            f"unknown key {key!r}; allowed keys: {', '.join(FIELDS)}, and dotted keys of the sections "
+            f"{', '.join(SECTIONS)} (see --help)"
+        )
     return key, value
 
 
-def saved_config(run_dir: str | Path) -> DictConfig:
-    """A run directory's `config.yaml` over the TrainConfig schema, not yet validated (`OmegaConf.to_object` does)."""
+def _expected(key: str) -> str:
+    section, dot, name = key.partition(".")
+    return _type_name((section_fields(section)[name] if dot else FIELDS[key]).type)
+
+
+def _algo(name: str) -> algorithms.Algorithm:
+    try:
+        return algorithms.get(name)
+    except ValueError as err:
+        raise ConfigError(str(err)) from None
+
+
+def saved_values(run_dir: str | Path) -> dict[str, Any]:
+    """A run directory's `config.yaml` in the nested form (an earlier flat one translated), not yet validated."""
     path = Path(run_dir) / CONFIG_FILE
     if not path.is_file():
         raise FileNotFoundError(f"resume={str(run_dir)!r} has no {CONFIG_FILE}; allowed: a run directory")
-    return OmegaConf.merge(OmegaConf.structured(TrainConfig), OmegaConf.load(path))  # type: ignore[return-value]
+    saved = OmegaConf.to_container(OmegaConf.load(path))
+    if not isinstance(saved, dict):
+        raise ConfigError(f"resume={str(run_dir)!r}: its {CONFIG_FILE} is not a mapping of keys to values")
+    if is_old_form(saved):
+        try:
+            saved = translate(saved, lambda a: _algo(a).sections, FIELDS)
+        except ConfigError as err:
+            raise ConfigError(f"resume={str(run_dir)!r}: {err}") from None
+    return saved
+
+
+def _to_config(cfg: DictConfig) -> TrainConfig:
+    try:
+        return OmegaConf.to_object(cfg)  # type: ignore[return-value]
+    except ConfigError:
+        raise
+    except OmegaConfBaseException as err:
+        cause = err.__cause__ if isinstance(err.__cause__, ConfigError) else None
+        if cause is not None:
+            raise cause from None
+        raise ConfigError(str(err).splitlines()[0]) from err
+
+
+def _merge(cfg: DictConfig, values: Any, what: str) -> DictConfig:
+    try:
+        return OmegaConf.merge(cfg, values)  # type: ignore[return-value]
+    except OmegaConfBaseException as err:
+        raise ConfigError(f"{what}: {str(err).splitlines()[0]}") from err
+
+
+def load_saved_config(run_dir: str | Path) -> TrainConfig:
+    """The validated configuration of a run directory (its `config.yaml`, translated if in the earlier flat form)."""
+    cfg = _merge(OmegaConf.structured(TrainConfig), saved_values(run_dir), f"resume={str(run_dir)!r}")
+    try:
+        return _to_config(cfg)
+    except ConfigError as err:
+        raise ConfigError(f"resume={str(run_dir)!r}: its {CONFIG_FILE} does not validate: {err}") from None
+
+
+def save_config(config: TrainConfig, path: str | Path) -> None:
+    """Write `config` as YAML: the top-level keys, then only the sections that its algorithm reads."""
+    used = algorithms.get(config.algo).sections
+    values = {k: v for k, v in as_dict(config).items() if k not in SECTIONS or k in used}
+    OmegaConf.save(OmegaConf.create(values), Path(path))
 
 
 def parse_args(argv: list[str]) -> TrainConfig:
@@ -90,24 +171,20 @@ def parse_args(argv: list[str]) -> TrainConfig:
                 f"(allowed with resume: {', '.join(sorted(RESUMABLE))})"
             )
         # The saved configuration, with the resumable keys given: `resume=DIR` alone finishes the saved run.
-        cfg = OmegaConf.merge(cfg, saved_config(resume))
+        cfg = _merge(cfg, saved_values(resume), f"resume={resume!r}")
     else:
         preset = next((v for k, v in reversed(pairs) if k == "preset"), FIELDS["preset"].default)
         if preset not in PRESETS:
             raise ConfigError(f"preset={preset!r} is not allowed; allowed: {', '.join(PRESETS)}")
-        cfg = OmegaConf.merge(cfg, {**PRESETS[preset], "preset": preset})
+        algo = next((v for k, v in reversed(pairs) if k == "algo"), PRESETS[preset].get("algo", cfg.algo))
+        used = _algo(algo).sections
+        unused = next((k for k, _ in pairs if "." in k and k.partition(".")[0] not in used), None)
+        if unused is not None:
+            raise unused_section_error(unused, algo)
+        cfg = _merge(cfg, {**preset_values(preset, algo), "preset": preset}, f"preset={preset}")
     for key, value in pairs:
         try:
-            cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist([f"{key}={value}"]))
+            cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist([f"{key}={value}"]))  # type: ignore[assignment]
         except OmegaConfBaseException as err:
-            expected = _type_name(FIELDS[key].type)
-            raise ConfigError(f"{key}={value!r} is not a valid {expected}") from err
-    try:
-        return OmegaConf.to_object(cfg)  # type: ignore[return-value]
-    except ConfigError:
-        raise
-    except OmegaConfBaseException as err:
-        cause = err.__cause__ if isinstance(err.__cause__, ConfigError) else None
-        if cause is not None:
-            raise cause from None
-        raise ConfigError(str(err).splitlines()[0]) from err
+            raise ConfigError(f"{key}={value!r} is not a valid {_expected(key)}") from err
+    return _to_config(cfg)

@@ -1,7 +1,14 @@
 """Typed, frozen training configuration, its validation and the derived schedule (presets: `presets.py`).
 
+The keys every algorithm shares are flat fields of `TrainConfig`; each algorithm's own settings live in its frozen
+sections (`mnse_jax.sections`: `config.mnse.theta_lr`, `config.ppo.clip`), and the sections an algorithm reads are
+`mnse_jax.algorithms.ALGORITHMS[algo].sections`. A section the algorithm does not read must keep its defaults.
 Every field carries its help text in `metadata["help"]`, which is what `python -m mnse_jax.train --help` prints.
 Fields left `None` are derived (see the properties); nothing is mutated after construction.
+
+Overrides (`TrainConfig.from_preset(name, **overrides)`, `config.replace(**changes)`) take top-level keys, a
+section as a dict (merged onto the current values: `mnse={"theta_lr": 1e-3}`) or as a dataclass (replaces the
+section), or dotted keys (`**{"mnse.theta_lr": 1e-3}`).
 """
 
 from __future__ import annotations
@@ -11,19 +18,38 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from mnse_jax import algorithms
 from mnse_jax.algorithms import ALGO_NAMES as ALGOS
-from mnse_jax.presets import PRESETS
+from mnse_jax.config_compat import RENAMED
+from mnse_jax.presets import PRESETS, preset_algos, preset_values
+from mnse_jax.sections import (
+    SECTIONS,
+    ConfigError,
+    MinRedConfig,
+    MNSEConfig,
+    NovelDConfig,
+    PPOConfig,
+    SACConfig,
+    Section,
+    TD3Config,
+    allowed,
+    positive,
+    section_fields,
+    widths,
+)
 
 BACKENDS = ("mjx", "generalized", "positional", "spring")
 ACTIVATIONS = ("relu", "tanh", "silu", "elu")
 
-
-class ConfigError(ValueError):
-    """A configuration value outside what is allowed; the message is one line naming the value."""
+__all__ = ["SECTIONS", "ConfigError", "TrainConfig", "validate"]
 
 
-def _f(default: Any, help: str, **kw: Any) -> Any:
-    return field(default=default, metadata={"help": help, **kw})
+def _f(default: Any, help: str) -> Any:
+    return field(default=default, metadata={"help": help})
+
+
+def _section(cls: type[Section]) -> Any:
+    return field(default_factory=cls, metadata={"help": (cls.__doc__ or "").strip(), "section": True})
 
 
 @dataclass(frozen=True)
@@ -64,7 +90,7 @@ class TrainConfig:
         "XLA-compile the run's four programs concurrently in threads before the run starts (ant on a 16-core GPU "
         "host: 73 s -> 37 s to compile); null = on unless the backend is CPU, where XLA already uses the cores",
     )
-    # --- SAC
+    # --- learning (shared by the algorithms)
     batch_size: int = _f(256, "minibatch size of every gradient update")
     buffer_size: int = _f(1_000_000, "replay capacity per seed (capped at total_steps)")
     learning_starts: int = _f(10_000, "environment steps of uniform random actions before updates begin")
@@ -74,91 +100,78 @@ class TrainConfig:
     tau: float = _f(0.005, "Polyak coefficient of the target critics")
     actor_lr: float = _f(3e-4, "actor learning rate (Adam)")
     critic_lr: float = _f(3e-4, "critic learning rate (Adam)")
-    alpha_lr: float = _f(3e-4, "temperature learning rate (Adam)")
-    init_alpha: float = _f(1.0, "initial temperature")
-    target_entropy: float | None = _f(None, "target entropy of the temperature loss; null = -|A|")
     hidden: tuple[int, ...] = _f((256, 256), "hidden layer widths of actor and critics")
     activation: str = _f("relu", "hidden activation: relu, tanh, silu, elu")
     normalize_obs: bool = _f(True, "normalize observations with running mean and variance")
     reward_scale: float = _f(1.0, "multiplier on rewards in the critic target")
-    # --- MNSE (algo=mnse)
-    mapping_bins: int = _f(20, "N: linear pieces of the action map f_theta per action dimension")
-    inverse_bins: int = _f(20, "M: bins of the inverse-dynamics multinomial per action dimension")
-    theta_lr: float = _f(3e-4, "learning rate of the action-map parameters theta (Adam)")
-    inverse_lr: float = _f(3e-4, "learning rate of the inverse dynamics model (Adam)")
-    inverse_hidden: tuple[int, ...] = _f((256, 256), "hidden layer widths of the inverse dynamics model")
-    theta_estimator: str = _f("paper", "theta gradient: paper (Eq. 13) or score (full score of pi(a|s))")
-    theta_baseline: str = _f("none", "variance reduction of the theta gradient: none or mean (batch baseline)")
-    gap_reward: bool = _f(False, "Eq. 9 reading: add alpha * log p_inv(e|s,s') to the reward")
-    # --- TD3 / NovelD / MinRed (algo=td3, noveld, minred; docs/baselines.md)
-    exploration_noise: float = _f(0.1, "TD3: std of the Gaussian noise added to the actor's action")
-    target_noise: float = _f(0.2, "TD3: std of the target-policy smoothing noise")
-    target_noise_clip: float = _f(0.5, "TD3: the smoothing noise is clipped to [-clip, clip]")
-    policy_delay: int = _f(2, "TD3: critic updates per actor and target update")
-    bonus_coef: float = _f(0.05, "NovelD/MinRed: intrinsic reward coefficient (paper's search: 5e-3 to 5e-1)")
-    bonus_coefs: tuple[float, ...] | None = _f(
-        None,
-        "NovelD/MinRed sweep: one run per (coefficient, seed) pair, all vmapped in one program, coefficient-major "
-        "(run i: bonus_coefs[i // seeds], seed + i % seeds); null = bonus_coef for every seed",
-    )
-    bonus_lr: float = _f(3e-4, "NovelD predictor / MinRed action model learning rate (Adam)")
-    bonus_hidden: tuple[int, ...] = _f((256, 256), "hidden widths: NovelD networks, MinRed action model")
-    novelty_alpha: float = _f(0.5, "NovelD: alpha of the bonus max(n(s') - alpha n(s), 0)")
-    novelty_embed: int = _f(64, "NovelD: output width of the random target and the predictor")
-    novelty_normalize: bool = _f(True, "NovelD: divide the bonus by a running mean of the novelty n(s')")
-    minred_importance: bool = _f(False, "MinRed: weight the action model fit by pi/mu, clipped to [1e-4, 10]")
     # --- diagnostics
     nse_states: int = _f(8, "start states of the next-state entropy estimate (fixed for the whole run)")
     nse_samples: int = _f(256, "policy samples per start state for the kNN next-state entropy estimate")
-    # --- PPO (algo=ppo; docs/ppo.md). PPO also uses gamma, hidden, activation, normalize_obs and reward_scale.
-    ppo_unroll_length: int = _f(32, "PPO: rollout steps per environment between updates (SB3 n_steps)")
-    ppo_minibatches: int = _f(8, "PPO: minibatches per epoch; num_envs * ppo_unroll_length must divide evenly")
-    ppo_epochs: int = _f(4, "PPO: passes over each rollout (SB3 n_epochs)")
-    ppo_lr: float = _f(3e-4, "PPO: learning rate of the policy and value networks (one Adam)")
-    ppo_clip: float = _f(0.2, "PPO: clip range epsilon of the probability ratio")
-    ppo_value_clip: float | None = _f(None, "PPO: clip of the value change per update (PPO2); null = unclipped")
-    ppo_gae_lambda: float = _f(0.95, "PPO: lambda of the generalized advantage estimate")
-    ppo_entropy_coef: float = _f(0.0, "PPO: coefficient of the entropy bonus")
-    ppo_value_coef: float = _f(0.5, "PPO: coefficient of the value loss")
-    ppo_max_grad_norm: float = _f(0.5, "PPO: global gradient-norm clip")
-    ppo_log_std_init: float = _f(0.0, "PPO: initial log standard deviation of the Gaussian policy")
-    ppo_normalize_reward: bool = _f(True, "PPO: divide rewards by the running std of the discounted return")
-    ppo_normalize_advantage: bool = _f(True, "PPO: standardize advantages within each minibatch")
+    # --- per-algorithm sections (dotted keys; a section the algorithm does not read keeps its defaults)
+    sac: SACConfig = _section(SACConfig)
+    mnse: MNSEConfig = _section(MNSEConfig)
+    td3: TD3Config = _section(TD3Config)
+    noveld: NovelDConfig = _section(NovelDConfig)
+    minred: MinRedConfig = _section(MinRedConfig)
+    ppo: PPOConfig = _section(PPOConfig)
 
     def __post_init__(self) -> None:
         validate(self)
 
     @classmethod
     def from_preset(cls, name: str = "fast", **overrides: Any) -> TrainConfig:
-        """The preset's values, then `overrides` on top."""
+        """The preset's values (its sections the algorithm reads), then `overrides` on top (see the module doc)."""
         if name not in PRESETS:
             raise ConfigError(f"preset={name!r} is not allowed; allowed: {', '.join(PRESETS)}")
-        return cls(**{**PRESETS[name], "preset": name, **overrides})
+        algo = overrides.get("algo", PRESETS[name].get("algo", _TOP["algo"].default))
+        values = apply_overrides({}, {**preset_values(name, algo), "preset": name})
+        return build(apply_overrides(values, overrides))
 
     def replace(self, **changes: Any) -> TrainConfig:
-        return dataclasses.replace(self, **changes)
+        """A copy with `changes` (top-level keys, sections as dicts or dataclasses, dotted keys), validated."""
+        return build(apply_overrides(as_dict(self), changes))
 
     # --- runs trained together
     @property
+    def _sweep(self) -> tuple[str, tuple[float, ...]] | None:
+        for key, leaf in algorithms.get(self.algo).sweeps.items():
+            section, _, name = key.partition(".")
+            values = getattr(getattr(self, section), name)
+            if values is not None:
+                return leaf, tuple(float(v) for v in values)
+        return None
+
+    @property
+    def sweep_leaf(self) -> str | None:
+        """The agent-state leaf that each run of a sweep sets (`Algorithm.sweeps`); None outside a sweep."""
+        return self._sweep[0] if self._sweep else None
+
+    @property
+    def sweep_values(self) -> tuple[float, ...] | None:
+        """The values of the algorithm's sweep that is set (e.g. `noveld.coefs`); None outside a sweep."""
+        return self._sweep[1] if self._sweep else None
+
+    @property
     def num_runs(self) -> int:
-        """Runs vmapped in one program: `seeds`, times the number of `bonus_coefs` in a sweep."""
-        return self.seeds * (len(self.bonus_coefs) if self.bonus_coefs else 1)
+        """Runs vmapped in one program: `seeds`, times the number of sweep values."""
+        return self.seeds * len(self.sweep_values or (None,))
 
     @property
     def run_seeds(self) -> tuple[int, ...]:
-        """The seed of each run (coefficient-major in a sweep: the seeds repeat per coefficient)."""
+        """The seed of each run (value-major in a sweep: the seeds repeat per sweep value)."""
         return tuple(self.seed + i % self.seeds for i in range(self.num_runs))
 
     @property
-    def run_bonus_coefs(self) -> tuple[float, ...] | None:
-        """The bonus coefficient of each run of a sweep; None outside a sweep."""
-        if not self.bonus_coefs:
+    def run_sweep_values(self) -> tuple[float, ...] | None:
+        """The sweep value of each run (value-major); None outside a sweep."""
+        if self.sweep_values is None:
             return None
-        return tuple(float(c) for c in self.bonus_coefs for _ in range(self.seeds))
+        return tuple(v for v in self.sweep_values for _ in range(self.seeds))
 
     # --- derived schedule (per seed)
-    def target_entropy_for(self, act_size: int) -> float:
-        return float(-act_size) if self.target_entropy is None else float(self.target_entropy)
+    @property
+    def on_policy(self) -> bool:
+        return algorithms.get(self.algo).trainer == "on_policy"
 
     @property
     def updates_per_vector_step(self) -> int:
@@ -166,18 +179,16 @@ class TrainConfig:
 
     @property
     def steps_per_chunk(self) -> int:
-        """Vector steps in one compiled training chunk (whole PPO rollouts for algo=ppo)."""
-        if self.algo == "ppo":
-            rollout = self.ppo_unroll_length
+        """Vector steps in one compiled training chunk (whole rollouts for an on-policy algorithm)."""
+        if self.on_policy:
+            rollout = self.ppo.unroll_length
             return rollout * max(1, math.ceil(self.log_every / (self.num_envs * rollout)))
         return max(1, math.ceil(self.log_every / self.num_envs))
 
     @property
     def prefill_steps(self) -> int:
-        """Vector steps of random actions before learning starts (none for on-policy PPO)."""
-        if self.algo == "ppo":
-            return 0
-        return math.ceil(self.learning_starts / self.num_envs)
+        """Vector steps of random actions before learning starts (none on-policy)."""
+        return 0 if self.on_policy else math.ceil(self.learning_starts / self.num_envs)
 
     @property
     def num_chunks(self) -> int:
@@ -211,114 +222,123 @@ class TrainConfig:
         return min(self.buffer_size, self.total_env_steps)
 
 
-def _allowed(name: str, value: Any, options: tuple[str, ...]) -> None:
-    if value not in options:
-        raise ConfigError(f"{name}={value!r} is not allowed; allowed: {', '.join(options)}")
+_TOP = {f.name: f for f in dataclasses.fields(TrainConfig) if f.name not in SECTIONS}
+"""The top-level (flat) fields, by name."""
 
 
-def _positive(name: str, value: float, *, zero_ok: bool = False) -> None:
-    if value < 0 or (value == 0 and not zero_ok):
-        bound = ">= 0" if zero_ok else "> 0"
-        raise ConfigError(f"{name}={value!r} is out of range; allowed: {bound}")
+def as_dict(config: TrainConfig) -> dict[str, Any]:
+    """Top-level values, and each section as a dict of its fields."""
+    out = {name: getattr(config, name) for name in _TOP}
+    for name in SECTIONS:
+        section = getattr(config, name)
+        out[name] = {f: getattr(section, f) for f in section_fields(name)}
+    return out
+
+
+def _unknown(key: str) -> ConfigError:
+    if key in RENAMED:
+        return ConfigError(f"{key} is now {RENAMED[key]}")
+    return ConfigError(f"unknown key {key!r}; allowed: {', '.join(_TOP)}, or a section key ({', '.join(SECTIONS)})")
+
+
+def _check_section_keys(section: str, names: Any) -> None:
+    fields = section_fields(section)
+    for name in names:
+        if name not in fields:
+            raise ConfigError(f"unknown key {section}.{name}; keys of {section}: {', '.join(fields)}")
+
+
+def apply_overrides(values: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """`values` (as `as_dict` gives) with `overrides`: top-level keys, sections as dicts or dataclasses, dotted keys."""
+    out = {k: dict(v) if k in SECTIONS else v for k, v in values.items()}
+    for key, value in overrides.items():
+        section, dot, name = key.partition(".")
+        if dot and section in SECTIONS:
+            _check_section_keys(section, [name])
+            out.setdefault(section, {})[name] = value
+        elif key in SECTIONS and isinstance(value, SECTIONS[key]):
+            out[key] = {f: getattr(value, f) for f in section_fields(key)}
+        elif key in SECTIONS and isinstance(value, dict):
+            _check_section_keys(key, value)
+            out[key] = {**out.get(key, {}), **value}
+        elif key in SECTIONS:
+            raise ConfigError(f"{key}={value!r} is invalid; allowed: a dict of {key} keys or a {SECTIONS[key].__name__}")
+        elif key in _TOP:
+            out[key] = value
+        else:
+            raise _unknown(key)
+    return out
+
+
+def build(values: dict[str, Any]) -> TrainConfig:
+    """A validated TrainConfig from `as_dict`-shaped values (missing keys keep their defaults)."""
+    sections = {k: SECTIONS[k](**v) for k, v in values.items() if k in SECTIONS}
+    return TrainConfig(**{k: v for k, v in values.items() if k not in SECTIONS}, **sections)
+
+
+def unused_section_error(key: str, algo: str) -> ConfigError:
+    """The one-line error for a key of a section that `algo` does not read."""
+    sections = algorithms.get(algo).sections
+    return ConfigError(
+        f"{key} is a {key.partition('.')[0]} setting; algo={algo} does not use it "
+        f"(sections of {algo}: {', '.join(sections) or 'none'})"
+    )
 
 
 def validate(c: TrainConfig) -> None:
     """Raise ConfigError (one line) for the first value outside what is allowed."""
     from mnse_jax.envs import ACTUATORS, ENV_NAMES  # late import: envs imports brax
 
-    _allowed("env", c.env, ENV_NAMES)
-    _allowed("actuator", c.actuator, ("default", *ACTUATORS))
-    _allowed("algo", c.algo, ALGOS)
-    _allowed("backend", c.backend, BACKENDS)
-    _allowed("activation", c.activation, ACTIVATIONS)
-    _allowed("theta_estimator", c.theta_estimator, ("paper", "score"))
-    _allowed("theta_baseline", c.theta_baseline, ("none", "mean"))
-    if c.preset not in PRESETS:
-        _allowed("preset", c.preset, tuple(PRESETS))
+    allowed("env", c.env, ENV_NAMES)
+    allowed("actuator", c.actuator, ("default", *ACTUATORS))
+    allowed("algo", c.algo, ALGOS)
+    allowed("backend", c.backend, BACKENDS)
+    allowed("activation", c.activation, ACTIVATIONS)
+    allowed("preset", c.preset, tuple(PRESETS))
     if not 0.0 < c.eap <= 1.0:
         raise ConfigError(f"eap={c.eap!r} is out of range; allowed: 0 < eap <= 1")
-    for name in (
-        "episode_length",
-        "seeds",
-        "num_envs",
-        "total_steps",
-        "log_every",
-        "eval_every",
-        "eval_episodes",
-        "checkpoint_every",
-        "batch_size",
-        "buffer_size",
-        "update_unroll",
-    ):
-        _positive(name, getattr(c, name))
+    for name in ("episode_length", "seeds", "num_envs", "total_steps", "log_every", "eval_every", "eval_episodes"):
+        positive(name, getattr(c, name))
+    for name in ("checkpoint_every", "batch_size", "buffer_size", "update_unroll"):
+        positive(name, getattr(c, name))
     for name in ("learning_starts", "seed"):
-        _positive(name, getattr(c, name), zero_ok=True)
+        positive(name, getattr(c, name), zero_ok=True)
     if c.compile_cache is not None and not c.compile_cache.strip():
         raise ConfigError(f"compile_cache={c.compile_cache!r} is invalid; allowed: a directory path or null")
     for name in ("solver_iterations", "ls_iterations"):
         if getattr(c, name) is not None:
-            _positive(name, getattr(c, name))
-    for name in (
-        "actor_lr",
-        "critic_lr",
-        "alpha_lr",
-        "init_alpha",
-        "updates_per_step",
-        "reward_scale",
-        "theta_lr",
-        "inverse_lr",
-    ):
-        _positive(name, getattr(c, name))
+            positive(name, getattr(c, name))
+    for name in ("actor_lr", "critic_lr", "updates_per_step", "reward_scale"):
+        positive(name, getattr(c, name))
     if not 0.0 <= c.gamma <= 1.0:
         raise ConfigError(f"gamma={c.gamma!r} is out of range; allowed: 0 <= gamma <= 1")
     if not 0.0 < c.tau <= 1.0:
         raise ConfigError(f"tau={c.tau!r} is out of range; allowed: 0 < tau <= 1")
-    for name in ("hidden", "inverse_hidden", "bonus_hidden"):
-        widths = getattr(c, name)
-        if not widths or any(int(h) <= 0 for h in widths):
-            raise ConfigError(f"{name}={list(widths)!r} is invalid; allowed: a non-empty list of positive widths")
-    # --- TD3 / NovelD / MinRed
-    for name in ("exploration_noise", "target_noise", "target_noise_clip", "bonus_coef", "novelty_alpha"):
-        _positive(name, getattr(c, name), zero_ok=True)
-    if c.bonus_coefs is not None:
-        if c.algo not in ("noveld", "minred"):
-            raise ConfigError(f"bonus_coefs is set with algo={c.algo!r}; allowed: only with noveld or minred")
-        if not c.bonus_coefs or any(float(v) < 0 for v in c.bonus_coefs):
-            raise ConfigError(
-                f"bonus_coefs={list(c.bonus_coefs)!r} is invalid; allowed: a non-empty list of numbers >= 0"
-            )
-    for name in ("policy_delay", "novelty_embed", "bonus_lr"):
-        _positive(name, getattr(c, name))
-    if c.preset in ("paper", "td3_paper") and (c.preset == "td3_paper") != (c.algo == "td3"):
-        raise ConfigError(
-            f"preset={c.preset!r} does not fit algo={c.algo!r}; allowed: td3_paper only with td3, paper not with td3"
-        )
+    widths("hidden", c.hidden)
     if c.nse_samples < 4:
         raise ConfigError(f"nse_samples={c.nse_samples!r} is out of range; allowed: >= 4 (kNN with k=3)")
-    # --- PPO
-    for name in ("ppo_unroll_length", "ppo_minibatches", "ppo_epochs", "ppo_lr", "ppo_clip", "ppo_max_grad_norm"):
-        _positive(name, getattr(c, name))
-    for name in ("ppo_entropy_coef", "ppo_value_coef"):
-        _positive(name, getattr(c, name), zero_ok=True)
-    if c.ppo_value_clip is not None:
-        _positive("ppo_value_clip", c.ppo_value_clip)
-    if not 0.0 <= c.ppo_gae_lambda <= 1.0:
-        raise ConfigError(f"ppo_gae_lambda={c.ppo_gae_lambda!r} is out of range; allowed: 0 <= ppo_gae_lambda <= 1")
-    if c.preset.startswith("ppo_") and c.algo != "ppo":
-        raise ConfigError(f"preset={c.preset!r} does not fit algo={c.algo!r}; allowed: the ppo_* presets only with ppo")
-    rollout = c.num_envs * c.ppo_unroll_length
-    if c.algo == "ppo" and rollout % c.ppo_minibatches:
-        raise ConfigError(
-            f"ppo_minibatches={c.ppo_minibatches!r} does not divide num_envs * ppo_unroll_length = {rollout}; "
-            "allowed: a divisor"
-        )
+    fits = preset_algos(c.preset)
+    if c.algo not in fits:
+        raise ConfigError(f"preset={c.preset!r} does not fit algo={c.algo!r}; allowed with it: {', '.join(fits)}")
+    used = algorithms.get(c.algo).sections
+    for name, cls in SECTIONS.items():
+        section = getattr(c, name)
+        if name in used:
+            section.fit(c)
+            continue
+        default = cls()
+        changed = next((f for f in section_fields(name) if getattr(section, f) != getattr(default, f)), None)
+        if changed is not None:
+            raise unused_section_error(f"{name}.{changed}", c.algo)
+    if c.on_policy:
+        return
     ups = c.num_envs * c.updates_per_step
-    if c.algo != "ppo" and (abs(ups - round(ups)) > 1e-9 or round(ups) < 1):
+    if abs(ups - round(ups)) > 1e-9 or round(ups) < 1:
         raise ConfigError(
             f"updates_per_step={c.updates_per_step!r} with num_envs={c.num_envs} gives {ups:g} updates per "
             "vector step; allowed: num_envs * updates_per_step a positive integer"
         )
-    if c.algo != "ppo" and c.learning_starts >= c.total_steps:
+    if c.learning_starts >= c.total_steps:
         raise ConfigError(
             f"learning_starts={c.learning_starts} leaves no training within total_steps={c.total_steps}; "
             "allowed: learning_starts < total_steps"

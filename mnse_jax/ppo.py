@@ -2,12 +2,12 @@
 
 `make_ppo_trainer(config)` returns the same `Trainer` as `mnse_jax.trainer.make_trainer` (which dispatches here for
 `algo=ppo`), so the host loop (metrics, evaluation, checkpoints, resume, vmapped seeds) is shared. One iteration:
-`ppo_unroll_length` steps of `num_envs` environments, then `ppo_epochs` passes of `ppo_minibatches` minibatches
+`ppo.unroll_length` steps of `num_envs` environments, then `ppo.epochs` passes of `ppo.minibatches` minibatches
 over the shuffled rollout; one chunk is `config.steps_per_chunk / ppo_unroll_length` iterations. `prefill` is the
 identity (nothing to collect before learning).
 
 Normalization follows Stable-Baselines3's VecNormalize: running observation statistics updated with each step's
-observations before they are normalized (and clipped to +-10); with `ppo_normalize_reward`, rewards divided by the
+observations before they are normalized (and clipped to +-10); with `ppo.normalize_reward`, rewards divided by the
 running std of the per-env discounted return (clipped to +-10). The rollout stores normalized observations, so
 the minibatch epochs see exactly what the policy acted on. docs/ppo.md explains the choices.
 """
@@ -65,9 +65,9 @@ def make_ppo_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: E
     env, eval_env = make_envs(config, env=env, eval_env=eval_env)
     obs_size, act_size = spec(env)
     agent, value_net = make_ppo_agent(config, obs_size, act_size)
-    n_envs, unroll = config.num_envs, config.ppo_unroll_length
+    n_envs, unroll = config.num_envs, config.ppo.unroll_length
     rollout_size = n_envs * unroll
-    minibatch = rollout_size // config.ppo_minibatches
+    minibatch = rollout_size // config.ppo.minibatches
     iterations = config.steps_per_chunk // unroll
     reset_fn, step_fn = jax.vmap(env.reset), jax.vmap(env.step)
 
@@ -103,7 +103,7 @@ def make_ppo_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: E
         reward = config.reward_scale * nxt.reward  # (E,)
         discounted = config.gamma * state.discounted_return + reward
         return_stats = state.return_stats
-        if config.ppo_normalize_reward:
+        if config.ppo.normalize_reward:
             return_stats = normalization.update(return_stats, discounted[:, None])
             reward = jnp.clip(reward / return_stats.std[0], -REWARD_CLIP, REWARD_CLIP)
         transition = Transition(
@@ -142,24 +142,24 @@ def make_ppo_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: E
             rollout.discount,
             rollout.extras["done"],
             gamma=config.gamma,
-            lam=config.ppo_gae_lambda,
+            lam=config.ppo.gae_lambda,
         )
         values = {"value": value, "next_value": next_value, "advantage": advantage, "return": target}
         return rollout.replace(extras={**rollout.extras, **values})
 
     def learn(state: PPOTrainState, data: Transition, key: jax.Array) -> tuple[PPOTrainState, Metrics]:
-        """`ppo_epochs` passes over the flat rollout (rollout_size, ...) in shuffled minibatches."""
+        """`ppo.epochs` passes over the flat rollout (rollout_size, ...) in shuffled minibatches."""
 
         def epoch(agent_state: PPOState, epoch_key: jax.Array) -> tuple[PPOState, Metrics]:
             perm_key, update_key = jax.random.split(epoch_key)
             perm = jax.random.permutation(perm_key, rollout_size)
-            split = lambda x: x[perm].reshape(config.ppo_minibatches, minibatch, *x.shape[1:])
+            split = lambda x: x[perm].reshape(config.ppo.minibatches, minibatch, *x.shape[1:])
             batches = jax.tree.map(split, data)
-            keys = jax.random.split(update_key, config.ppo_minibatches)
+            keys = jax.random.split(update_key, config.ppo.minibatches)
             return jax.lax.scan(lambda s, b_k: agent.update(s, *b_k), agent_state, (batches, keys))
 
-        agent_state, metrics = jax.lax.scan(epoch, state.agent, jax.random.split(key, config.ppo_epochs))
-        new_state = state.replace(agent=agent_state, updates=state.updates + config.ppo_epochs * config.ppo_minibatches)
+        agent_state, metrics = jax.lax.scan(epoch, state.agent, jax.random.split(key, config.ppo.epochs))
+        new_state = state.replace(agent=agent_state, updates=state.updates + config.ppo.epochs * config.ppo.minibatches)
         return new_state, jax.tree.map(jnp.mean, metrics)
 
     def collect(state: PPOTrainState) -> tuple[PPOTrainState, tuple[Transition, Metrics]]:

@@ -1,11 +1,15 @@
 """Hyper-parameter presets: named sets of `TrainConfig` overrides, applied before the user's `key=value`s.
 
-A preset that names an `algo` belongs to that algorithm; `config.validate` rejects it with another one.
+Top-level keys are flat; a section's keys sit in a dict under the section's name (`"ppo": {"clip": 0.3}`). A preset
+applies only the sections that the chosen algorithm reads (`preset_values`), so `smoke`'s MNSE widths do not touch
+SAC. A preset that fits only some algorithms lists them in `FITS`; `config.validate` rejects it with another.
 """
 
 from __future__ import annotations
 
 from typing import Any
+
+from mnse_jax.algorithms import ALGO_NAMES, get
 
 PRESETS: dict[str, dict[str, Any]] = {
     # Vectorized default: many environments, few updates per environment step.
@@ -19,13 +23,13 @@ PRESETS: dict[str, dict[str, Any]] = {
         "updates_per_step": 1.0,
         "actor_lr": 3e-4,
         "critic_lr": 3e-4,
-        "alpha_lr": 3e-4,
         "tau": 0.005,
         "gamma": 0.99,
         "activation": "relu",
         "hidden": (256, 256),
         "normalize_obs": False,
         "log_every": 5_000,
+        "sac": {"alpha_lr": 3e-4},
     },
     # Seconds on a CPU: for tests and first trials on the tiny environments.
     "smoke": {
@@ -36,14 +40,14 @@ PRESETS: dict[str, dict[str, Any]] = {
         "updates_per_step": 0.5,
         "actor_lr": 1e-3,
         "critic_lr": 1e-3,
-        "alpha_lr": 1e-3,
         "hidden": (64, 64),
-        "inverse_hidden": (64, 64),
         "total_steps": 12_000,
         "log_every": 2_000,
         "eval_every": 4_000,
         "checkpoint_every": 4_000,
         "episode_length": 100,
+        "sac": {"alpha_lr": 1e-3},
+        "mnse": {"inverse_hidden": (64, 64)},
     },
     # RL Baselines3 Zoo's TD3 for MuJoCo (SB3 defaults, learning starts 1e4, noise 0.1); it sets algo=td3.
     "td3_paper": {
@@ -60,28 +64,18 @@ PRESETS: dict[str, dict[str, Any]] = {
         "activation": "relu",
         "hidden": (400, 300),
         "normalize_obs": False,
-        "exploration_noise": 0.1,
-        "target_noise": 0.2,
-        "target_noise_clip": 0.5,
-        "policy_delay": 2,
         "log_every": 5_000,
+        "td3": {
+            "exploration_noise": 0.1,
+            "target_noise": 0.2,
+            "target_noise_clip": 0.5,
+            "policy_delay": 2,
+        },
     },
     # --- PPO. RL Baselines3 Zoo's Ant-v3 PPO (SB3 defaults + VecNormalize; docs/ppo.md); it sets algo=ppo.
     "ppo_paper": {
         "algo": "ppo",
         "num_envs": 1,
-        "ppo_unroll_length": 2048,
-        "ppo_minibatches": 32,
-        "ppo_epochs": 10,
-        "ppo_lr": 3e-4,
-        "ppo_clip": 0.2,
-        "ppo_value_clip": None,
-        "ppo_gae_lambda": 0.95,
-        "ppo_entropy_coef": 0.0,
-        "ppo_value_coef": 0.5,
-        "ppo_max_grad_norm": 0.5,
-        "ppo_log_std_init": 0.0,
-        "ppo_normalize_reward": True,
         "gamma": 0.99,
         "hidden": (64, 64),
         "activation": "tanh",
@@ -89,22 +83,26 @@ PRESETS: dict[str, dict[str, Any]] = {
         "log_every": 10_240,
         "eval_every": 51_200,
         "checkpoint_every": 102_400,
+        "ppo": {
+            "unroll_length": 2048,
+            "minibatches": 32,
+            "epochs": 10,
+            "lr": 3e-4,
+            "clip": 0.2,
+            "value_clip": None,
+            "gae_lambda": 0.95,
+            "entropy_coef": 0.0,
+            "value_coef": 0.5,
+            "max_grad_norm": 0.5,
+            "log_std_init": 0.0,
+            "normalize_reward": True,
+        },
     },
     # Massively parallel MJX PPO in the spirit of Brax's Ant settings: thousands of envs, short rollouts, with
     # VecNormalize-style reward scaling (Brax's reward_scaling=10 unnormalized starved the policy; docs/ppo.md).
     "ppo_mjx": {
         "algo": "ppo",
         "num_envs": 4096,
-        "ppo_unroll_length": 16,
-        "ppo_minibatches": 8,
-        "ppo_epochs": 4,
-        "ppo_lr": 3e-4,
-        "ppo_clip": 0.3,
-        "ppo_gae_lambda": 0.95,
-        "ppo_entropy_coef": 1e-2,
-        "ppo_max_grad_norm": 0.5,
-        "ppo_log_std_init": -0.5,
-        "ppo_normalize_reward": True,
         "reward_scale": 1.0,
         "gamma": 0.97,
         "hidden": (256, 256, 256),
@@ -114,5 +112,36 @@ PRESETS: dict[str, dict[str, Any]] = {
         "log_every": 655_360,
         "eval_every": 3_276_800,
         "checkpoint_every": 6_553_600,
+        "ppo": {
+            "unroll_length": 16,
+            "minibatches": 8,
+            "epochs": 4,
+            "lr": 3e-4,
+            "clip": 0.3,
+            "gae_lambda": 0.95,
+            "entropy_coef": 1e-2,
+            "max_grad_norm": 0.5,
+            "log_std_init": -0.5,
+            "normalize_reward": True,
+        },
     },
 }
+
+FITS: dict[str, tuple[str, ...]] = {
+    "paper": tuple(a for a in ALGO_NAMES if a != "td3"),  # SAC's Appendix E; TD3 has td3_paper
+    "td3_paper": ("td3",),
+    "ppo_paper": ("ppo",),
+    "ppo_mjx": ("ppo",),
+}
+"""Preset -> the algorithms it fits (a preset not listed fits every algorithm)."""
+
+
+def preset_algos(name: str) -> tuple[str, ...]:
+    """The algorithms that preset `name` fits."""
+    return FITS.get(name, ALGO_NAMES)
+
+
+def preset_values(name: str, algo: str) -> dict[str, Any]:
+    """Preset `name`'s top-level keys and the sections that `algo` reads (the others do not apply to it)."""
+    used = get(algo).sections if algo in ALGO_NAMES else ()
+    return {k: v for k, v in PRESETS[name].items() if not isinstance(v, dict) or k in used}

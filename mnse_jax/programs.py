@@ -48,17 +48,17 @@ def commit(tree: Any) -> Any:
 
 
 def _init_runs(trainer: Trainer) -> Any:
-    """`init(keys)` of every run: in a `bonus_coefs` sweep run i's agent gets its own `bonus_coef` leaf."""
-    coefs = trainer.config.run_bonus_coefs
-    if coefs is None:
+    """`init(keys)` of every run: in a sweep (`TrainConfig.sweep_leaf`) run i's agent gets its own value of the leaf."""
+    values, leaf = trainer.config.run_sweep_values, trainer.config.sweep_leaf
+    if values is None:
         return jax.vmap(trainer.init)
 
-    def init_with_coef(key: jax.Array, coef: jax.Array) -> TrainState:
+    def init_with_value(key: jax.Array, value: jax.Array) -> TrainState:
         state = trainer.init(key)
-        return state.replace(agent=state.agent.replace(bonus_coef=coef))
+        return state.replace(agent=state.agent.replace(**{leaf: value}))
 
-    per_run = jnp.asarray(coefs, jnp.float32)  # (num_runs,)
-    return lambda keys: jax.vmap(init_with_coef)(keys, per_run)
+    per_run = jnp.asarray(values, jnp.float32)  # (num_runs,)
+    return lambda keys: jax.vmap(init_with_value)(keys, per_run)
 
 
 _NAMES = ("init", "prefill", "chunk", "evaluate")

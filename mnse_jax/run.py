@@ -16,10 +16,9 @@ from typing import Any
 
 import jax
 import numpy as np
-from omegaconf import OmegaConf
 
 from mnse_jax.checkpoint import Checkpointer
-from mnse_jax.cli import CONFIG_FILE, saved_config
+from mnse_jax.cli import CONFIG_FILE, load_saved_config, save_config
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.interrupt import GracefulInterrupt
 from mnse_jax.metrics import MetricsWriter, drop_records_after, read_metrics
@@ -43,12 +42,7 @@ def default_run_dir(config: TrainConfig) -> Path:
     return Path("runs") / f"{config.env}-{config.algo}-eap{config.eap:g}-{stamp}"
 
 
-def save_config(config: TrainConfig, path: Path) -> None:
-    OmegaConf.save(OmegaConf.structured(config), path)
-
-
-def load_config(run_dir: Path) -> TrainConfig:
-    return OmegaConf.to_object(saved_config(run_dir))  # type: ignore[return-value]
+load_config = load_saved_config  # a run directory's config.yaml (an earlier flat one translated)
 
 
 def resumed_config(saved: TrainConfig, given: TrainConfig, resume_dir: Path) -> TrainConfig:

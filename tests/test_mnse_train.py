@@ -80,7 +80,7 @@ def test_mnse_resume_equals_uninterrupted_and_seeds_vmap(tmp_path):
         eap=0.4,
         num_envs=8,
         hidden=(32, 32),
-        inverse_hidden=(32, 32),
+        **{"mnse.inverse_hidden": (32, 32)},
         total_steps=1_600,
         learning_starts=400,
         log_every=400,
@@ -92,7 +92,7 @@ def test_mnse_resume_equals_uninterrupted_and_seeds_vmap(tmp_path):
     resumed = run(config.replace(resume=str(tmp_path / "split")))
     for a, b in zip(jax.tree.leaves(full.state), jax.tree.leaves(resumed.state), strict=True):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
-    assert full.state.agent.theta.shape == (2, 1, config.mapping_bins)  # one map per seed
+    assert full.state.agent.theta.shape == (2, 1, config.mnse.mapping_bins)  # one map per seed
 
 
 def test_cli_runs_mnse_on_a_tiny_environment(tmp_path):
@@ -111,7 +111,7 @@ def test_cli_runs_mnse_on_a_tiny_environment(tmp_path):
             "log_every=400",
             "num_envs=8",
             "hidden=[32,32]",
-            "inverse_hidden=[32,32]",
+            "mnse.inverse_hidden=[32,32]",
             f"run_dir={tmp_path / 'r'}",
             "progress=false",
         ],

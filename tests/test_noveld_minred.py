@@ -46,7 +46,7 @@ def random_batch(seed: int = 0, n: int = 16, obs_dim: int = 3, act_dim: int = 2)
 
 
 def tiny(algo: str, **kw) -> TrainConfig:
-    return TrainConfig.from_preset("smoke", algo=algo, **{"hidden": (8,), "bonus_hidden": (16,), **kw})
+    return TrainConfig.from_preset("smoke", algo=algo, **{"hidden": (8,), f"{algo}.hidden": (16,), **kw})
 
 
 def tree_close(a, b, **kw) -> None:
@@ -92,12 +92,12 @@ def test_running_mean_is_bias_corrected_ema():
 @pytest.mark.parametrize("jit", [False, True])
 def test_noveld_update_adds_normalized_bonus_to_sacs_reward(jit):
     """One NovelD update = SAC's update on r + coef * max(n' - alpha n, 0) / mean(n') with the same key."""
-    config = tiny("noveld", bonus_coef=0.3, novelty_embed=4)
+    config = tiny("noveld", **{"noveld.coef": 0.3}, **{"noveld.embed": 4})
     agent, sac = make_noveld(config, 3, 2), make_sac(config, 3, 2)
     state = agent.init(jax.random.PRNGKey(0))
     batch, key = random_batch().replace(next_obs=random_batch(1).next_obs * 3.0), jax.random.PRNGKey(5)
     new, metrics = maybe_jit(agent.update, jit)(state, batch, key)
-    net = MLP(config.bonus_hidden, config.novelty_embed, config.activation)
+    net = MLP(config.noveld.hidden, config.noveld.embed, config.activation)
     emb = lambda p, x: np.asarray(net.apply(p, jnp.clip(x, -OBS_CLIP, OBS_CLIP)), np.float64)
     n = np.linalg.norm(emb(state.predictor, batch.obs) - emb(state.target, batch.obs), axis=-1)
     n_next = np.linalg.norm(emb(state.predictor, batch.next_obs) - emb(state.target, batch.next_obs), axis=-1)
@@ -112,7 +112,7 @@ def test_noveld_update_adds_normalized_bonus_to_sacs_reward(jit):
 
 def test_noveld_novelty_higher_on_unseen_states_than_trained_ones():
     """Train the agent on next states from one region; the novelty is then low there and high elsewhere."""
-    config = tiny("noveld", bonus_lr=3e-3, bonus_hidden=(64, 64))
+    config = tiny("noveld", **{"noveld.lr": 3e-3}, **{"noveld.hidden": (64, 64)})
     agent = make_noveld(config, 3, 2)
     rng = np.random.default_rng(0)
     seen = jnp.asarray(rng.normal(size=(256, 3)), jnp.float32)
@@ -124,7 +124,7 @@ def test_noveld_novelty_higher_on_unseen_states_than_trained_ones():
 
     state0 = agent.init(jax.random.PRNGKey(0))
     state, _ = jax.jit(lambda s: jax.lax.scan(step, s, jax.random.split(jax.random.PRNGKey(1), 300)))(state0)
-    net = MLP(config.bonus_hidden, config.novelty_embed, config.activation)
+    net = MLP(config.noveld.hidden, config.noveld.embed, config.activation)
 
     def n(s, x):
         return np.asarray(bonus.novelty(net.apply, s.predictor, net.apply(s.target, x), x))
@@ -179,13 +179,13 @@ def test_minred_critic_target_has_no_entropy_term(jit):
 @pytest.mark.parametrize("jit", [False, True])
 def test_minred_update_is_sac_on_reward_plus_coef_times_bonus(jit):
     """g = log q(a|s,s') (after the model step) - log pi(a~|s) (fresh sample); SAC's step on r + coef g."""
-    config = tiny("minred", bonus_coef=0.2)
+    config = tiny("minred", **{"minred.coef": 0.2})
     agent = make_minred(config, 3, 2)
     parts = make_sac_parts(config, 3, 2, soft_target=False)
     state, batch, key = agent.init(jax.random.PRNGKey(0)), random_batch(), jax.random.PRNGKey(7)
     new, metrics = maybe_jit(agent.update, jit)(state, batch, key)
     fresh_key, sac_key = jax.random.split(key)
-    model = ActionModel(2, config.bonus_hidden, config.activation)
+    model = ActionModel(2, config.minred.hidden, config.activation)
     loc, std = model.apply(new.action_model, batch.obs, batch.next_obs)
     log_q = stats.norm.logpdf(np.asarray(batch.action), np.asarray(loc), np.asarray(std)).sum(-1)
     _, log_pi = parts.sample(state.sac.policy, batch.obs, fresh_key)
@@ -256,7 +256,7 @@ def test_action_model_loss_mask_and_importance_weights(jit):
 
 
 def test_minred_acting_stores_behaviour_density_and_importance_option():
-    config = tiny("minred", minred_importance=True)
+    config = tiny("minred", **{"minred.importance": True})
     agent = make_minred(config, 3, 2)
     state, key = agent.init(jax.random.PRNGKey(0)), jax.random.PRNGKey(1)
     obs = jax.random.normal(key, (5, 3))
@@ -273,10 +273,10 @@ def test_minred_acting_stores_behaviour_density_and_importance_option():
 
 
 def test_bonus_config_validation_and_dispatch():
-    with pytest.raises(ConfigError, match="bonus_coef"):
-        TrainConfig(algo="noveld", bonus_coef=-0.1)
-    with pytest.raises(ConfigError, match="bonus_hidden"):
-        TrainConfig(algo="minred", bonus_hidden=())
+    with pytest.raises(ConfigError, match="noveld.coef=-0.1"):
+        TrainConfig.from_preset("fast", algo="noveld", **{"noveld.coef": -0.1})
+    with pytest.raises(ConfigError, match="minred.hidden"):
+        TrainConfig.from_preset("fast", algo="minred", **{"minred.hidden": ()})
     with pytest.raises(ConfigError, match="algo"):
         TrainConfig(algo="rnd")
 
@@ -289,7 +289,7 @@ SWEEP_TINY = [
     "env=pointmass",
     "num_envs=8",
     "hidden=[16]",
-    "bonus_hidden=[16]",
+    "minred.hidden=[16]",
     "total_steps=800",
     "learning_starts=400",
     "log_every=200",
@@ -305,18 +305,18 @@ SWEEP_TINY = [
 
 
 def test_bonus_coefs_config_grid_and_validation():
-    config = TrainConfig(algo="noveld", seeds=2, seed=3, bonus_coefs=(0.005, 0.5))
+    config = TrainConfig.from_preset("fast", algo="noveld", seeds=2, seed=3, **{"noveld.coefs": (0.005, 0.5)})
     assert config.num_runs == 4
     assert config.run_seeds == (3, 4, 3, 4)  # coefficient-major
-    assert config.run_bonus_coefs == (0.005, 0.005, 0.5, 0.5)
-    assert TrainConfig(algo="noveld", seeds=2).run_bonus_coefs is None
+    assert config.run_sweep_values == (0.005, 0.005, 0.5, 0.5)
+    assert TrainConfig(algo="noveld", seeds=2).run_sweep_values is None
     assert TrainConfig(algo="noveld", seeds=2).num_runs == 2
-    with pytest.raises(ConfigError, match="bonus_coefs is set with algo='td3'"):
-        TrainConfig(algo="td3", bonus_coefs=(0.1,))
-    with pytest.raises(ConfigError, match=r"bonus_coefs=\[-0.1\]"):
-        TrainConfig(algo="minred", bonus_coefs=(-0.1,))
-    with pytest.raises(ConfigError, match="bonus_coefs"):
-        TrainConfig(algo="minred", bonus_coefs=())
+    with pytest.raises(ConfigError, match="^noveld.coefs is a noveld setting; algo=td3 does not use it"):
+        TrainConfig.from_preset("fast", algo="td3", **{"noveld.coefs": (0.1,)})
+    with pytest.raises(ConfigError, match=r"minred.coefs=\[-0.1\]"):
+        TrainConfig.from_preset("fast", algo="minred", **{"minred.coefs": (-0.1,)})
+    with pytest.raises(ConfigError, match=r"minred.coefs=\[\]"):
+        TrainConfig.from_preset("fast", algo="minred", **{"minred.coefs": ()})
 
 
 @pytest.mark.slow
@@ -333,7 +333,7 @@ def test_bonus_sweep_vmapped_coefficients_equal_separate_runs(tmp_path):
         ["--algo", "minred", "--out", str(tmp_path / "sweep"), "--coefs", "5e-3,5e-1", *SWEEP_TINY]
     )
     swept = read_metrics(tmp_path / "sweep" / "run" / "metrics.jsonl")
-    run(parse_args([*SWEEP_TINY, "algo=minred", "bonus_coef=0.5"]), run_dir=tmp_path / "single")
+    run(parse_args([*SWEEP_TINY, "algo=minred", "minred.coef=0.5"]), run_dir=tmp_path / "single")
     single = read_metrics(tmp_path / "single" / "metrics.jsonl")
     assert [r["chunk"] for r in swept] == [r["chunk"] for r in single]
     for name in ("critic_loss", "bonus_mean", "eval/episode_return"):
@@ -358,7 +358,7 @@ def test_cli_end_to_end_on_pointmass(tmp_path, algo):
         f"algo={algo}",
         "num_envs=4",
         "hidden=[16]",
-        "bonus_hidden=[16]",
+        *([] if algo == "td3" else [f"{algo}.hidden=[16]"]),
         "total_steps=600",
         "learning_starts=200",
         "log_every=200",

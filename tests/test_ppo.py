@@ -163,7 +163,7 @@ def test_gae_matches_python_loop(jit):
 
 def test_rollout_bootstraps_truncation_from_final_obs():
     """Time limit 5: the truncated step keeps discount 1 and bootstraps from V(pre-reset obs), not the reset obs."""
-    config = ppo(episode_length=5, num_envs=4, ppo_unroll_length=12, normalize_obs=False, ppo_normalize_reward=False)
+    config = ppo(episode_length=5, num_envs=4, **{"ppo.unroll_length": 12}, normalize_obs=False, **{"ppo.normalize_reward": False})
     trainer = make_trainer(config)
     _, data = jax.jit(trainer.rollout)(jax.jit(trainer.init)(jax.random.PRNGKey(0)))
     data = jax.tree.map(np.asarray, data)
@@ -176,7 +176,7 @@ def test_rollout_bootstraps_truncation_from_final_obs():
     assert not np.any(np.all(np.isclose(data.next_obs[:-1][~continuing], data.obs[1:][~continuing]), axis=-1))
     np.testing.assert_allclose(ex["next_value"][:-1][continuing], ex["value"][1:][continuing], atol=1e-5)
     expected = gae_reference(
-        data.reward, ex["value"], ex["next_value"], data.discount, ex["done"], config.gamma, config.ppo_gae_lambda
+        data.reward, ex["value"], ex["next_value"], data.discount, ex["done"], config.gamma, config.ppo.gae_lambda
     )
     np.testing.assert_allclose(ex["advantage"], expected, rtol=1e-4, atol=1e-5)
     np.testing.assert_array_equal(data.action, np.clip(ex["u"], -1, 1))
@@ -185,7 +185,7 @@ def test_rollout_bootstraps_truncation_from_final_obs():
 def test_rollout_termination_does_not_bootstrap():
     """onestep terminates every step: the advantage is r - V(s)."""
     config = ppo(
-        env="onestep", num_envs=4, ppo_unroll_length=3, ppo_minibatches=4, episode_length=10, ppo_normalize_reward=False
+        env="onestep", num_envs=4, **{"ppo.unroll_length": 3}, **{"ppo.minibatches": 4}, episode_length=10, **{"ppo.normalize_reward": False}
     )
     trainer = make_trainer(config)
     _, data = jax.jit(trainer.rollout)(jax.jit(trainer.init)(jax.random.PRNGKey(0)))
@@ -202,10 +202,10 @@ def test_ppo_learns_pointmass_past_threshold():
     """Random actions return ~27 and a PD controller ~93 (mnse_jax/envs/pointmass.py); 70 means learned."""
     config = ppo(
         num_envs=16,
-        ppo_unroll_length=64,
-        ppo_epochs=8,
-        ppo_lr=1e-3,
-        ppo_log_std_init=-0.5,
+        **{"ppo.unroll_length": 64},
+        **{"ppo.epochs": 8},
+        **{"ppo.lr": 1e-3},
+        **{"ppo.log_std_init": -0.5},
         hidden=(64, 64),
         activation="tanh",
         total_steps=20_000,
@@ -219,15 +219,15 @@ def test_ppo_learns_pointmass_past_threshold():
         assert key in m and m[key].shape == (config.num_chunks,), key
     np.testing.assert_array_equal(np.diff(m["env_steps"]), config.chunk_env_steps)
     assert m["env_steps"][-1] == config.total_env_steps
-    per_chunk = config.steps_per_chunk // config.ppo_unroll_length * config.ppo_epochs * config.ppo_minibatches
+    per_chunk = config.steps_per_chunk // config.ppo.unroll_length * config.ppo.epochs * config.ppo.minibatches
     np.testing.assert_array_equal(m["updates"], per_chunk * np.arange(1, config.num_chunks + 1))
 
 
 RUN = dict(
     num_envs=8,
-    ppo_unroll_length=16,
-    ppo_minibatches=4,
-    ppo_epochs=2,
+    **{"ppo.unroll_length": 16},
+    **{"ppo.minibatches": 4},
+    **{"ppo.epochs": 2},
     hidden=(16, 16),
     total_steps=512,
     log_every=128,
@@ -282,28 +282,28 @@ def test_cli_trains_ppo_end_to_end(tmp_path):
 
 
 def test_schedule_is_whole_rollouts_without_prefill():
-    config = ppo(num_envs=16, ppo_unroll_length=64, log_every=3000, learning_starts=5000)
+    config = ppo(num_envs=16, **{"ppo.unroll_length": 64}, log_every=3000, learning_starts=5000)
     assert config.prefill_steps == 0
     assert config.steps_per_chunk == 192 and config.chunk_env_steps == 3072  # ceil(3000 / 1024) rollouts
     paper = TrainConfig.from_preset("ppo_paper")
-    assert paper.algo == "ppo" and paper.num_envs * paper.ppo_unroll_length // paper.ppo_minibatches == 64
+    assert paper.algo == "ppo" and paper.num_envs * paper.ppo.unroll_length // paper.ppo.minibatches == 64
     mjx = TrainConfig.from_preset("ppo_mjx")
-    assert mjx.num_envs >= 1024 and mjx.steps_per_chunk % mjx.ppo_unroll_length == 0
+    assert mjx.num_envs >= 1024 and mjx.steps_per_chunk % mjx.ppo.unroll_length == 0
 
 
 @pytest.mark.parametrize(
     ("kw", "message"),
     [
-        (dict(ppo_minibatches=7), "ppo_minibatches=7 does not divide"),
-        (dict(ppo_gae_lambda=1.5), "ppo_gae_lambda=1.5 is out of range"),
-        (dict(ppo_clip=0.0), "ppo_clip=0.0 is out of range"),
-        (dict(ppo_value_clip=-1.0), "ppo_value_clip=-1.0 is out of range"),
-        (dict(ppo_epochs=0), "ppo_epochs=0 is out of range"),
+        (dict(**{"ppo.minibatches": 7}), "ppo.minibatches=7 does not divide"),
+        (dict(**{"ppo.gae_lambda": 1.5}), "ppo.gae_lambda=1.5 is out of range"),
+        (dict(**{"ppo.clip": 0.0}), "ppo.clip=0.0 is out of range"),
+        (dict(**{"ppo.value_clip": -1.0}), "ppo.value_clip=-1.0 is out of range"),
+        (dict(**{"ppo.epochs": 0}), "ppo.epochs=0 is out of range"),
     ],
 )
 def test_bad_ppo_values_are_one_line_errors(kw, message):
     with pytest.raises(ConfigError, match=message):
-        ppo(num_envs=16, ppo_unroll_length=32, **kw)
+        ppo(num_envs=16, **{"ppo.unroll_length": 32}, **kw)
 
 
 def test_ppo_preset_needs_algo_ppo():

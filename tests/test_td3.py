@@ -144,7 +144,7 @@ def test_policy_delay_actor_and_targets_move_on_even_updates_only(setup, jit):
 
 def test_policy_delay_one_moves_actor_every_update(setup):
     *_, batch, _ = setup
-    _, agent = tiny_td3(policy_delay=1)
+    _, agent = tiny_td3(**{"td3.policy_delay": 1})
     s0 = agent.init(jax.random.PRNGKey(0))
     s1, metrics = agent.update(s0, batch, jax.random.PRNGKey(1))
     assert not tree_equal(s0.policy, s1.policy)
@@ -178,9 +178,9 @@ def test_td3_paper_preset_and_validation():
     with pytest.raises(ConfigError, match="paper"):
         TrainConfig.from_preset("paper", algo="td3")
     with pytest.raises(ConfigError, match="policy_delay"):
-        TrainConfig(algo="td3", policy_delay=0)
+        TrainConfig.from_preset("fast", algo="td3", **{"td3.policy_delay": 0})
     with pytest.raises(ConfigError, match="target_noise"):
-        TrainConfig(algo="td3", target_noise=-0.1)
+        TrainConfig.from_preset("fast", algo="td3", **{"td3.target_noise": -0.1})
 
 
 @pytest.mark.slow

@@ -6,7 +6,7 @@ and a~ a fresh sample of the current policy at s, IN PLACE OF SAC's -alpha log p
 (`make_sac_parts(soft_target=False)`); the actor and temperature losses are SAC's. Each update, on one
 minibatch: one action-model step, the bonus from the updated model, one SAC step.
 
-With `minred_importance` the action model's likelihood is weighted by pi(a|s) / mu(a|s), clipped to
+With `minred.importance` the action model's likelihood is weighted by pi(a|s) / mu(a|s), clipped to
 [1e-4, 10], with mu the behaviour density stored at acting time (`extras["log_prob"]`), so q tends to the
 inverse model of the current policy rather than of the replay mixture. The loss accepts a mask for transitions
 that end in an auto-reset observation; the trainer stores the true s' of every transition, so none is passed.
@@ -70,8 +70,8 @@ class ActionModel(nn.Module):
 def make_minred(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
     """MinRed on SAC's parts with the entropy term moved from the target into the reward."""
     sac = make_sac_parts(config, obs_size, act_size, soft_target=False)
-    model = ActionModel(act_size, tuple(config.bonus_hidden), config.activation)
-    model_tx = optax.adam(config.bonus_lr)
+    model = ActionModel(act_size, tuple(config.minred.hidden), config.activation)
+    model_tx = optax.adam(config.minred.lr)
 
     def model_loss(params, obs, next_obs, action, weights):
         return action_model_loss(params, model.apply, obs, next_obs, action, mask=None, weights=weights)
@@ -86,7 +86,7 @@ def make_minred(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
             sac=sac.init(sac_key),
             action_model=params,
             action_model_opt=model_tx.init(params),
-            bonus_coef=jnp.asarray(config.bonus_coef, jnp.float32),
+            bonus_coef=jnp.asarray(config.minred.coef, jnp.float32),
         )
 
     def current_log_prob(policy: PyTree, obs: jax.Array, action: jax.Array) -> jax.Array:
@@ -97,7 +97,7 @@ def make_minred(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
     def update(state: MinRedState, batch: Transition, key: jax.Array) -> tuple[MinRedState, Metrics]:
         fresh_key, sac_key = jax.random.split(key)
         weights = None
-        if config.minred_importance:
+        if config.minred.importance:
             log_pi = current_log_prob(state.sac.policy, batch.obs, batch.action)
             weights = jax.lax.stop_gradient(importance_weights(log_pi, batch.extras["log_prob"]))  # (B,)
         params, model_opt, model_nll, _ = model_step(

@@ -4,10 +4,10 @@ inverse dynamics model p_inv(e | s, s') fit by maximum likelihood.
 Each update step, on one minibatch (Algorithm 1, lines 8-10):
 1. re-invert the stored environment actions with the current map, e_t = f^{-1}(a_t; theta), and take one
    maximum-likelihood step of p_inv on (s_t, s_t+1, e_t) (Eq. 11);
-2. take one step of theta along the Theorem 5.2 estimator with the updated p_inv (Eq. 13, `theta_estimator`);
+2. take one step of theta along the Theorem 5.2 estimator with the updated p_inv (Eq. 13, `mnse.theta_estimator`);
 3. take one SAC step of the inner policy with the new theta held fixed: the critic is on the environment action
    a (whose meaning does not change when theta moves), the actor is reparameterized through f_theta, and the
-   entropy term is the inner policy's log pi_i(e|s). With `gap_reward` the reward also gets alpha * log p_inv.
+   entropy term is the inner policy's log pi_i(e|s). With `mnse.gap_reward` the reward also gets alpha * log p_inv.
 docs/mnse.md explains these choices.
 """
 
@@ -42,10 +42,10 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
     """MNSE on top of SAC's parts; the inner action is stored in `extras["e"]` for diagnostics."""
     sac = make_sac_parts(config, obs_size, act_size)
     inverse_net = inverse_dynamics.InverseDynamics(
-        act_size, config.inverse_bins, tuple(config.inverse_hidden), ACTIVATIONS[config.activation]
+        act_size, config.mnse.inverse_bins, tuple(config.mnse.inverse_hidden), ACTIVATIONS[config.activation]
     )
-    theta_tx = optax.adam(config.theta_lr)
-    inverse_tx = optax.adam(config.inverse_lr)
+    theta_tx = optax.adam(config.mnse.theta_lr)
+    inverse_tx = optax.adam(config.mnse.inverse_lr)
 
     def inv_loss(params: PyTree, obs: jax.Array, next_obs: jax.Array, e: jax.Array) -> tuple[jax.Array, Metrics]:
         return inverse_dynamics_loss(params, inverse_net.apply, obs, next_obs, e)
@@ -63,9 +63,9 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
             theta,
             a,
             log_pinv,
-            estimator=config.theta_estimator,
-            baseline=config.theta_baseline,
-            log_pi_inner_fn=log_pi_inner if config.theta_estimator == "score" else None,
+            estimator=config.mnse.theta_estimator,
+            baseline=config.mnse.theta_baseline,
+            log_pi_inner_fn=log_pi_inner if config.mnse.theta_estimator == "score" else None,
         )
         return loss, {}
 
@@ -73,7 +73,7 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
 
     def init(key: jax.Array) -> MNSEState:
         sac_key, inverse_key = jax.random.split(key)
-        theta = action_map.init_theta(act_size, config.mapping_bins)
+        theta = action_map.init_theta(act_size, config.mnse.mapping_bins)
         obs = jnp.zeros((1, obs_size))
         inverse = inverse_net.init(inverse_key, obs, obs)
         return MNSEState(
@@ -111,7 +111,7 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         # 3. SAC on the inner policy through the new, fixed map.
         frozen = jax.lax.stop_gradient(theta)
         sac_batch = batch
-        if config.gap_reward:
+        if config.mnse.gap_reward:
             bonus = jnp.exp(state.sac.log_alpha) * log_pinv
             sac_batch = batch.replace(reward=batch.reward + jax.lax.stop_gradient(bonus))
         sac_state, sac_metrics = sac.update(state.sac, sac_batch, key, lambda x: action_map.forward(frozen, x))

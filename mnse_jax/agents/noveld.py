@@ -3,12 +3,12 @@
 n(s) = ||predictor(s) - target(s)|| on the trainer's normalized observations (clipped to [-5, 5] as RND
 does); the target is a fixed random MLP, the predictor is distilled onto it on replayed next observations.
 The original method multiplies the bonus by an episodic first-visit indicator; in a continuous state space
-every state is visited once, so the indicator is 1 and is dropped. Instead, with `novelty_normalize`, the
+every state is visited once, so the indicator is 1 and is dropped. Instead, with `noveld.normalize`, the
 bonus is divided by a running mean of n(s'): the novelty shrinks as the predictor learns, and without the
-division `bonus_coef` would mean less and less over a run. docs/baselines.md discusses both choices.
+division `noveld.coef` would mean less and less over a run. docs/baselines.md discusses both choices.
 
 Each update, on one minibatch: the bonus from the current predictor, one predictor step, one SAC step on the
-batch with the augmented reward. `bonus_coef` is a leaf of the state, so a sweep can vmap over it.
+batch with the augmented reward. `bonus_coef` (from `noveld.coef`) is a leaf of the state, so a sweep can vmap over it.
 """
 
 from __future__ import annotations
@@ -51,8 +51,8 @@ class NovelDState:
 def make_noveld(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
     """NovelD on SAC; acting is SAC's, the update adds the novelty bonus to the reward."""
     sac = make_sac(config, obs_size, act_size)
-    net = MLP(tuple(config.bonus_hidden), config.novelty_embed, config.activation)  # same shape for both
-    predictor_tx = optax.adam(config.bonus_lr)
+    net = MLP(tuple(config.noveld.hidden), config.noveld.embed, config.activation)  # same shape for both
+    predictor_tx = optax.adam(config.noveld.lr)
     predictor_step = gradient_update(
         lambda params, target_embedding, obs: predictor_loss(params, net.apply, target_embedding, obs),
         predictor_tx,
@@ -68,7 +68,7 @@ def make_noveld(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
             target=net.init(target_key, obs),
             predictor_opt=predictor_tx.init(predictor),
             novelty_scale=running_mean_init(),
-            bonus_coef=jnp.asarray(config.bonus_coef, jnp.float32),
+            bonus_coef=jnp.asarray(config.noveld.coef, jnp.float32),
         )
 
     def update(state: NovelDState, batch: Transition, key: jax.Array) -> tuple[NovelDState, Metrics]:
@@ -78,8 +78,8 @@ def make_noveld(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         n_obs = novelty(net.apply, state.predictor, target_obs, obs)  # (B,)
         n_next = novelty(net.apply, state.predictor, target_next, next_obs)
         scale = running_mean_update(state.novelty_scale, jnp.mean(n_next), SCALE_RATE)
-        bonus = noveld_bonus(n_obs, n_next, config.novelty_alpha)
-        if config.novelty_normalize:
+        bonus = noveld_bonus(n_obs, n_next, config.noveld.alpha)
+        if config.noveld.normalize:
             bonus = bonus / scale.value
         bonus = jax.lax.stop_gradient(bonus)
         predictor, predictor_opt, predictor_loss_value, _ = predictor_step(

@@ -77,17 +77,17 @@ class ValueNet(nn.Module):
 
 def make_ppo_agent(config: TrainConfig, obs_size: int, act_size: int) -> tuple[Agent, ValueNet]:
     """PPO as an `Agent` plus its value network (the trainer needs values for GAE)."""
-    policy_net = ClippedGaussianPolicy(act_size, tuple(config.hidden), config.activation, config.ppo_log_std_init)
+    policy_net = ClippedGaussianPolicy(act_size, tuple(config.hidden), config.activation, config.ppo.log_std_init)
     value_net = ValueNet(tuple(config.hidden), config.activation)
-    tx = optax.chain(optax.clip_by_global_norm(config.ppo_max_grad_norm), optax.adam(config.ppo_lr, eps=1e-5))
+    tx = optax.chain(optax.clip_by_global_norm(config.ppo.max_grad_norm), optax.adam(config.ppo.lr, eps=1e-5))
     loss = make_ppo_loss(
         policy_net.apply,
         value_net.apply,
-        clip=config.ppo_clip,
-        value_clip=config.ppo_value_clip,
-        entropy_coef=config.ppo_entropy_coef,
-        value_coef=config.ppo_value_coef,
-        normalize_advantage=config.ppo_normalize_advantage,
+        clip=config.ppo.clip,
+        value_clip=config.ppo.value_clip,
+        entropy_coef=config.ppo.entropy_coef,
+        value_coef=config.ppo.value_coef,
+        normalize_advantage=config.ppo.normalize_advantage,
     )
     step = gradient_update(loss, tx)
 
@@ -108,7 +108,7 @@ def make_ppo_agent(config: TrainConfig, obs_size: int, act_size: int) -> tuple[A
 
     def random_act(state: PPOState, key: jax.Array, n: int) -> tuple[jax.Array, dict[str, jax.Array]]:
         u = uniform_action(key, n, act_size)
-        loc, log_std = jnp.zeros_like(u), jnp.full_like(u, config.ppo_log_std_init)
+        loc, log_std = jnp.zeros_like(u), jnp.full_like(u, config.ppo.log_std_init)
         return u, {"u": u, "log_prob": gaussian_log_prob(loc, log_std, u)}
 
     def update(state: PPOState, batch: Transition, key: jax.Array) -> tuple[PPOState, Metrics]:

@@ -57,13 +57,13 @@ def make_sac_parts(config: TrainConfig, obs_size: int, act_size: int, *, soft_ta
     q_net = TwinQ(tuple(config.hidden), config.activation)
     policy_tx = optax.adam(config.actor_lr)
     q_tx = optax.adam(config.critic_lr)
-    alpha_tx = optax.adam(config.alpha_lr)
+    alpha_tx = optax.adam(config.sac.alpha_lr)
     losses = make_sac_losses(
         policy_net.apply,
         q_net.apply,
         gamma=config.gamma,
         reward_scale=config.reward_scale,
-        target_entropy=config.target_entropy_for(act_size),
+        target_entropy=config.sac.target_entropy_for(act_size),
         soft_target=soft_target,
     )
     critic_step = gradient_update(losses.critic, q_tx)
@@ -72,7 +72,7 @@ def make_sac_parts(config: TrainConfig, obs_size: int, act_size: int, *, soft_ta
 
     def init(key: jax.Array) -> SACState:
         policy, q = init_actor_critic(policy_net, q_net, key, obs_size, act_size)
-        log_alpha = jnp.asarray(jnp.log(config.init_alpha), jnp.float32)
+        log_alpha = jnp.asarray(jnp.log(config.sac.init_alpha), jnp.float32)
         return SACState(
             policy=policy,
             q=q,

@@ -2,7 +2,7 @@
 target-policy smoothing, Gaussian exploration noise and a delayed actor and target update.
 
 The delay counts this agent's own updates (`TD3State.steps`) and selects with `lax.cond`, so the whole run
-stays one compiled scan: update k (1-based) steps the critic; when k is a multiple of `policy_delay` it also
+stays one compiled scan: update k (1-based) steps the critic; when k is a multiple of `td3.policy_delay` it also
 steps the actor and moves both targets (Polyak); otherwise actor, its optimizer state and targets stay put.
 """
 
@@ -64,8 +64,8 @@ def make_td3(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         q_net.apply,
         gamma=config.gamma,
         reward_scale=config.reward_scale,
-        target_noise=config.target_noise,
-        target_noise_clip=config.target_noise_clip,
+        target_noise=config.td3.target_noise,
+        target_noise_clip=config.td3.target_noise_clip,
     )
     critic_step = gradient_update(losses.critic, q_tx)
     actor_step = gradient_update(losses.actor, policy_tx)
@@ -83,7 +83,7 @@ def make_td3(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         )
 
     def update(state: TD3State, batch: Transition, key: jax.Array) -> tuple[TD3State, Metrics]:
-        """Critic every step; actor (against the new critic) and both targets every `policy_delay`-th step."""
+        """Critic every step; actor (against the new critic) and both targets every `td3.policy_delay`-th step."""
         q, q_opt, critic_loss, critic_aux = critic_step(
             state.q, state.q_opt, state.target_policy, state.target_q, batch, key
         )
@@ -102,7 +102,7 @@ def make_td3(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         def skipped(s: TD3State) -> tuple[TD3State, jax.Array]:
             return s, losses.actor(s.policy, q, batch.obs)[0]  # the loss is still reported, nothing moves
 
-        new_state, actor_loss = jax.lax.cond(steps % config.policy_delay == 0, delayed, skipped, state)
+        new_state, actor_loss = jax.lax.cond(steps % config.td3.policy_delay == 0, delayed, skipped, state)
         metrics = {
             "critic_loss": critic_loss,
             "actor_loss": actor_loss,
@@ -112,7 +112,7 @@ def make_td3(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         return new_state.replace(q=q, q_opt=q_opt, steps=steps), metrics
 
     def act(state: TD3State, obs: jax.Array, key: jax.Array) -> tuple[jax.Array, dict[str, jax.Array]]:
-        return exploration_action(policy_net.apply(state.policy, obs), key, config.exploration_noise), {}
+        return exploration_action(policy_net.apply(state.policy, obs), key, config.td3.exploration_noise), {}
 
     def act_mode(state: TD3State, obs: jax.Array) -> jax.Array:
         return policy_net.apply(state.policy, obs)
