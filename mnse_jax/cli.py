@@ -171,6 +171,7 @@ def parse_args(argv: list[str]) -> TrainConfig:
                 f"(allowed with resume: {', '.join(sorted(RESUMABLE))})"
             )
         # The saved configuration, with the resumable keys given: `resume=DIR` alone finishes the saved run.
+        load_saved_config(resume)  # the saved configuration alone is valid (else a one-line refusal that says why)
         cfg = _merge(cfg, saved_values(resume), f"resume={resume!r}")
     else:
         preset = next((v for k, v in reversed(pairs) if k == "preset"), FIELDS["preset"].default)

@@ -19,9 +19,8 @@ from dataclasses import dataclass, field
 from typing import Any
 
 from mnse_jax import algorithms
-from mnse_jax.algorithms import ALGO_NAMES as ALGOS
 from mnse_jax.config_compat import RENAMED
-from mnse_jax.presets import PRESETS, preset_algos, preset_values
+from mnse_jax.presets import PRESETS, preset_values
 from mnse_jax.sections import (
     SECTIONS,
     ConfigError,
@@ -32,24 +31,19 @@ from mnse_jax.sections import (
     SACConfig,
     Section,
     TD3Config,
-    allowed,
-    positive,
     section_fields,
-    widths,
 )
+from mnse_jax.validation import unused_section_error, validate
 
-BACKENDS = ("mjx", "generalized", "positional", "spring")
-ACTIVATIONS = ("relu", "tanh", "silu", "elu")
-
-__all__ = ["SECTIONS", "ConfigError", "TrainConfig", "validate"]
+__all__ = ["SECTIONS", "ConfigError", "TrainConfig", "unused_section_error", "validate"]
 
 
 def _f(default: Any, help: str) -> Any:
     return field(default=default, metadata={"help": help})
 
 
-def _section(cls: type[Section]) -> Any:
-    return field(default_factory=cls, metadata={"help": (cls.__doc__ or "").strip(), "section": True})
+def _about(cls: type[Section]) -> dict[str, Any]:
+    return {"help": (cls.__doc__ or "").strip(), "section": True}
 
 
 @dataclass(frozen=True)
@@ -108,15 +102,15 @@ class TrainConfig:
     nse_states: int = _f(8, "start states of the next-state entropy estimate (fixed for the whole run)")
     nse_samples: int = _f(256, "policy samples per start state for the kNN next-state entropy estimate")
     # --- per-algorithm sections (dotted keys; a section the algorithm does not read keeps its defaults)
-    sac: SACConfig = _section(SACConfig)
-    mnse: MNSEConfig = _section(MNSEConfig)
-    td3: TD3Config = _section(TD3Config)
-    noveld: NovelDConfig = _section(NovelDConfig)
-    minred: MinRedConfig = _section(MinRedConfig)
-    ppo: PPOConfig = _section(PPOConfig)
+    sac: SACConfig = field(default_factory=SACConfig, metadata=_about(SACConfig))
+    mnse: MNSEConfig = field(default_factory=MNSEConfig, metadata=_about(MNSEConfig))
+    td3: TD3Config = field(default_factory=TD3Config, metadata=_about(TD3Config))
+    noveld: NovelDConfig = field(default_factory=NovelDConfig, metadata=_about(NovelDConfig))
+    minred: MinRedConfig = field(default_factory=MinRedConfig, metadata=_about(MinRedConfig))
+    ppo: PPOConfig = field(default_factory=PPOConfig, metadata=_about(PPOConfig))
 
     def __post_init__(self) -> None:
-        validate(self)
+        validate(self)  # mnse_jax/validation.py
 
     @classmethod
     def from_preset(cls, name: str = "fast", **overrides: Any) -> TrainConfig:
@@ -262,7 +256,8 @@ def apply_overrides(values: dict[str, Any], overrides: dict[str, Any]) -> dict[s
             _check_section_keys(key, value)
             out[key] = {**out.get(key, {}), **value}
         elif key in SECTIONS:
-            raise ConfigError(f"{key}={value!r} is invalid; allowed: a dict of {key} keys or a {SECTIONS[key].__name__}")
+            kind = SECTIONS[key].__name__
+            raise ConfigError(f"{key}={value!r} is invalid; allowed: a dict of {key} keys or a {kind}")
         elif key in _TOP:
             out[key] = value
         else:
@@ -274,72 +269,3 @@ def build(values: dict[str, Any]) -> TrainConfig:
     """A validated TrainConfig from `as_dict`-shaped values (missing keys keep their defaults)."""
     sections = {k: SECTIONS[k](**v) for k, v in values.items() if k in SECTIONS}
     return TrainConfig(**{k: v for k, v in values.items() if k not in SECTIONS}, **sections)
-
-
-def unused_section_error(key: str, algo: str) -> ConfigError:
-    """The one-line error for a key of a section that `algo` does not read."""
-    sections = algorithms.get(algo).sections
-    return ConfigError(
-        f"{key} is a {key.partition('.')[0]} setting; algo={algo} does not use it "
-        f"(sections of {algo}: {', '.join(sections) or 'none'})"
-    )
-
-
-def validate(c: TrainConfig) -> None:
-    """Raise ConfigError (one line) for the first value outside what is allowed."""
-    from mnse_jax.envs import ACTUATORS, ENV_NAMES  # late import: envs imports brax
-
-    allowed("env", c.env, ENV_NAMES)
-    allowed("actuator", c.actuator, ("default", *ACTUATORS))
-    allowed("algo", c.algo, ALGOS)
-    allowed("backend", c.backend, BACKENDS)
-    allowed("activation", c.activation, ACTIVATIONS)
-    allowed("preset", c.preset, tuple(PRESETS))
-    if not 0.0 < c.eap <= 1.0:
-        raise ConfigError(f"eap={c.eap!r} is out of range; allowed: 0 < eap <= 1")
-    for name in ("episode_length", "seeds", "num_envs", "total_steps", "log_every", "eval_every", "eval_episodes"):
-        positive(name, getattr(c, name))
-    for name in ("checkpoint_every", "batch_size", "buffer_size", "update_unroll"):
-        positive(name, getattr(c, name))
-    for name in ("learning_starts", "seed"):
-        positive(name, getattr(c, name), zero_ok=True)
-    if c.compile_cache is not None and not c.compile_cache.strip():
-        raise ConfigError(f"compile_cache={c.compile_cache!r} is invalid; allowed: a directory path or null")
-    for name in ("solver_iterations", "ls_iterations"):
-        if getattr(c, name) is not None:
-            positive(name, getattr(c, name))
-    for name in ("actor_lr", "critic_lr", "updates_per_step", "reward_scale"):
-        positive(name, getattr(c, name))
-    if not 0.0 <= c.gamma <= 1.0:
-        raise ConfigError(f"gamma={c.gamma!r} is out of range; allowed: 0 <= gamma <= 1")
-    if not 0.0 < c.tau <= 1.0:
-        raise ConfigError(f"tau={c.tau!r} is out of range; allowed: 0 < tau <= 1")
-    widths("hidden", c.hidden)
-    if c.nse_samples < 4:
-        raise ConfigError(f"nse_samples={c.nse_samples!r} is out of range; allowed: >= 4 (kNN with k=3)")
-    fits = preset_algos(c.preset)
-    if c.algo not in fits:
-        raise ConfigError(f"preset={c.preset!r} does not fit algo={c.algo!r}; allowed with it: {', '.join(fits)}")
-    used = algorithms.get(c.algo).sections
-    for name, cls in SECTIONS.items():
-        section = getattr(c, name)
-        if name in used:
-            section.fit(c)
-            continue
-        default = cls()
-        changed = next((f for f in section_fields(name) if getattr(section, f) != getattr(default, f)), None)
-        if changed is not None:
-            raise unused_section_error(f"{name}.{changed}", c.algo)
-    if c.on_policy:
-        return
-    ups = c.num_envs * c.updates_per_step
-    if abs(ups - round(ups)) > 1e-9 or round(ups) < 1:
-        raise ConfigError(
-            f"updates_per_step={c.updates_per_step!r} with num_envs={c.num_envs} gives {ups:g} updates per "
-            "vector step; allowed: num_envs * updates_per_step a positive integer"
-        )
-    if c.learning_starts >= c.total_steps:
-        raise ConfigError(
-            f"learning_starts={c.learning_starts} leaves no training within total_steps={c.total_steps}; "
-            "allowed: learning_starts < total_steps"
-        )

@@ -273,9 +273,9 @@ def test_minred_acting_stores_behaviour_density_and_importance_option():
 
 
 def test_bonus_config_validation_and_dispatch():
-    with pytest.raises(ConfigError, match="noveld.coef=-0.1"):
+    with pytest.raises(ConfigError, match=r"noveld\.coef=-0\.1"):
         TrainConfig.from_preset("fast", algo="noveld", **{"noveld.coef": -0.1})
-    with pytest.raises(ConfigError, match="minred.hidden"):
+    with pytest.raises(ConfigError, match=r"minred\.hidden"):
         TrainConfig.from_preset("fast", algo="minred", **{"minred.hidden": ()})
     with pytest.raises(ConfigError, match="algo"):
         TrainConfig(algo="rnd")
@@ -311,7 +311,7 @@ def test_bonus_coefs_config_grid_and_validation():
     assert config.run_sweep_values == (0.005, 0.005, 0.5, 0.5)
     assert TrainConfig(algo="noveld", seeds=2).run_sweep_values is None
     assert TrainConfig(algo="noveld", seeds=2).num_runs == 2
-    with pytest.raises(ConfigError, match="^noveld.coefs is a noveld setting; algo=td3 does not use it"):
+    with pytest.raises(ConfigError, match=r"^noveld\.coefs is a noveld setting; algo=td3 does not use it"):
         TrainConfig.from_preset("fast", algo="td3", **{"noveld.coefs": (0.1,)})
     with pytest.raises(ConfigError, match=r"minred.coefs=\[-0.1\]"):
         TrainConfig.from_preset("fast", algo="minred", **{"minred.coefs": (-0.1,)})

@@ -163,7 +163,13 @@ def test_gae_matches_python_loop(jit):
 
 def test_rollout_bootstraps_truncation_from_final_obs():
     """Time limit 5: the truncated step keeps discount 1 and bootstraps from V(pre-reset obs), not the reset obs."""
-    config = ppo(episode_length=5, num_envs=4, **{"ppo.unroll_length": 12}, normalize_obs=False, **{"ppo.normalize_reward": False})
+    config = ppo(
+        episode_length=5,
+        num_envs=4,
+        **{"ppo.unroll_length": 12},
+        normalize_obs=False,
+        **{"ppo.normalize_reward": False},
+    )
     trainer = make_trainer(config)
     _, data = jax.jit(trainer.rollout)(jax.jit(trainer.init)(jax.random.PRNGKey(0)))
     data = jax.tree.map(np.asarray, data)
@@ -185,7 +191,12 @@ def test_rollout_bootstraps_truncation_from_final_obs():
 def test_rollout_termination_does_not_bootstrap():
     """onestep terminates every step: the advantage is r - V(s)."""
     config = ppo(
-        env="onestep", num_envs=4, **{"ppo.unroll_length": 3}, **{"ppo.minibatches": 4}, episode_length=10, **{"ppo.normalize_reward": False}
+        env="onestep",
+        num_envs=4,
+        **{"ppo.unroll_length": 3},
+        **{"ppo.minibatches": 4},
+        episode_length=10,
+        **{"ppo.normalize_reward": False},
     )
     trainer = make_trainer(config)
     _, data = jax.jit(trainer.rollout)(jax.jit(trainer.init)(jax.random.PRNGKey(0)))

@@ -1,0 +1,85 @@
+"""Validation of a `TrainConfig`'s top-level keys and of how its sections fit the algorithm (`validate`)."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+from mnse_jax import algorithms
+from mnse_jax.algorithms import ALGO_NAMES
+from mnse_jax.presets import PRESETS, preset_algos
+from mnse_jax.sections import SECTIONS, ConfigError, allowed, positive, section_fields, widths
+
+if TYPE_CHECKING:
+    from mnse_jax.config import TrainConfig
+
+BACKENDS = ("mjx", "generalized", "positional", "spring")
+ACTIVATIONS = ("relu", "tanh", "silu", "elu")
+
+
+def unused_section_error(key: str, algo: str) -> ConfigError:
+    """The one-line error for a key of a section that `algo` does not read."""
+    sections = algorithms.get(algo).sections
+    return ConfigError(
+        f"{key} is a {key.partition('.')[0]} setting; algo={algo} does not use it "
+        f"(sections of {algo}: {', '.join(sections) or 'none'})"
+    )
+
+
+def validate(c: TrainConfig) -> None:
+    """Raise ConfigError (one line) for the first value outside what is allowed."""
+    from mnse_jax.envs import ACTUATORS, ENV_NAMES  # late import: envs imports brax
+
+    allowed("env", c.env, ENV_NAMES)
+    allowed("actuator", c.actuator, ("default", *ACTUATORS))
+    allowed("algo", c.algo, ALGO_NAMES)
+    allowed("backend", c.backend, BACKENDS)
+    allowed("activation", c.activation, ACTIVATIONS)
+    allowed("preset", c.preset, tuple(PRESETS))
+    if not 0.0 < c.eap <= 1.0:
+        raise ConfigError(f"eap={c.eap!r} is out of range; allowed: 0 < eap <= 1")
+    for name in ("episode_length", "seeds", "num_envs", "total_steps", "log_every", "eval_every", "eval_episodes"):
+        positive(name, getattr(c, name))
+    for name in ("checkpoint_every", "batch_size", "buffer_size", "update_unroll"):
+        positive(name, getattr(c, name))
+    for name in ("learning_starts", "seed"):
+        positive(name, getattr(c, name), zero_ok=True)
+    if c.compile_cache is not None and not c.compile_cache.strip():
+        raise ConfigError(f"compile_cache={c.compile_cache!r} is invalid; allowed: a directory path or null")
+    for name in ("solver_iterations", "ls_iterations"):
+        if getattr(c, name) is not None:
+            positive(name, getattr(c, name))
+    for name in ("actor_lr", "critic_lr", "updates_per_step", "reward_scale"):
+        positive(name, getattr(c, name))
+    if not 0.0 <= c.gamma <= 1.0:
+        raise ConfigError(f"gamma={c.gamma!r} is out of range; allowed: 0 <= gamma <= 1")
+    if not 0.0 < c.tau <= 1.0:
+        raise ConfigError(f"tau={c.tau!r} is out of range; allowed: 0 < tau <= 1")
+    widths("hidden", c.hidden)
+    if c.nse_samples < 4:
+        raise ConfigError(f"nse_samples={c.nse_samples!r} is out of range; allowed: >= 4 (kNN with k=3)")
+    fits = preset_algos(c.preset)
+    if c.algo not in fits:
+        raise ConfigError(f"preset={c.preset!r} does not fit algo={c.algo!r}; allowed with it: {', '.join(fits)}")
+    used = algorithms.get(c.algo).sections
+    for name, cls in SECTIONS.items():
+        section = getattr(c, name)
+        if name in used:
+            section.fit(c)
+            continue
+        default = cls()
+        changed = next((f for f in section_fields(name) if getattr(section, f) != getattr(default, f)), None)
+        if changed is not None:
+            raise unused_section_error(f"{name}.{changed}", c.algo)
+    if c.on_policy:
+        return
+    ups = c.num_envs * c.updates_per_step
+    if abs(ups - round(ups)) > 1e-9 or round(ups) < 1:
+        raise ConfigError(
+            f"updates_per_step={c.updates_per_step!r} with num_envs={c.num_envs} gives {ups:g} updates per "
+            "vector step; allowed: num_envs * updates_per_step a positive integer"
+        )
+    if c.learning_starts >= c.total_steps:
+        raise ConfigError(
+            f"learning_starts={c.learning_starts} leaves no training within total_steps={c.total_steps}; "
+            "allowed: learning_starts < total_steps"
+        )

@@ -1,0 +1,91 @@
+"""The command line's per-algorithm sections: dotted keys, one-line errors with exit status 2, grouped --help."""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mnse_jax.cli import help_text, parse_args
+from mnse_jax.config import SECTIONS, ConfigError
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def train(*args: str) -> subprocess.CompletedProcess:
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    cmd = [sys.executable, "-m", "mnse_jax.train", *args]
+    return subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
+
+
+ERRORS = [
+    (
+        ["algo=sac", "td3.policy_delay=5"],
+        "error: td3.policy_delay is a td3 setting; algo=sac does not use it (sections of sac: sac)",
+    ),
+    (
+        ["td3.policy_delay=2", "algo=mnse"],  # the algorithm may come after the key; the default value counts too
+        "error: td3.policy_delay is a td3 setting; algo=mnse does not use it (sections of mnse: sac, mnse)",
+    ),
+    (
+        ["preset=ppo_mjx", "sac.alpha_lr=1e-3"],  # the preset's algorithm
+        "error: sac.alpha_lr is a sac setting; algo=ppo does not use it (sections of ppo: ppo)",
+    ),
+    (
+        ["algo=mnse", "mnse.theta_lrr=1"],
+        "error: unknown key mnse.theta_lrr; keys of mnse: mapping_bins, inverse_bins, theta_lr, inverse_lr, "
+        "inverse_hidden, theta_estimator, theta_baseline, gap_reward",
+    ),
+    (["algo=mnse", "theta_lr=1e-3"], "error: theta_lr is now mnse.theta_lr"),
+    (["algo=ppo", "ppo_clip=0.3"], "error: ppo_clip is now ppo.clip"),
+    (["algo=noveld", "bonus_coef=0.1"], "error: bonus_coef is now noveld.coef or minred.coef"),
+    (["algo=ppo", "ppo.clip=wide"], "error: ppo.clip='wide' is not a valid number"),
+    (["algo=ppo", "ppo.clip=0"], "error: ppo.clip=0.0 is out of range; allowed: > 0"),
+]
+
+
+@pytest.mark.parametrize(("args", "line"), ERRORS)
+def test_bad_section_keys_exit_2_with_one_line(args, line):
+    proc = train(*args)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.splitlines() == [line]
+    assert proc.stdout == ""
+
+
+def test_help_lists_top_level_keys_then_one_block_per_section():
+    proc = train("--help")
+    assert proc.returncode == 0 and proc.stdout.strip() == help_text()
+    lines = proc.stdout.splitlines()
+    heads = [i for i, ln in enumerate(lines) if " section: " in ln]
+    assert [lines[i].split(" section:")[0] for i in heads] == list(SECTIONS)
+    assert lines.index("keys:") < heads[0]
+    assert any(ln.startswith("  env=pointmass") for ln in lines[: heads[0]])
+    assert not any(ln.startswith("  mnse.") for ln in lines[: heads[0]])  # sections only in their blocks
+    mnse = lines[heads[1] : heads[2]]
+    assert "[read by: mnse]" in mnse[0] and any(ln.startswith("  mnse.theta_lr=0.0003 ") for ln in mnse)
+    assert "[read by: sac, mnse, noveld, minred]" in lines[heads[0]]
+    assert any(ln.startswith("  td3.policy_delay=2 ") for ln in lines[heads[2] : heads[3]])
+
+
+def test_dotted_keys_are_typed_and_reach_their_section():
+    config = parse_args(["algo=td3", "td3.policy_delay=3", "td3.target_noise=0.1"])
+    assert config.td3.policy_delay == 3 and isinstance(config.td3.policy_delay, int)
+    assert config.td3.target_noise == 0.1
+    config = parse_args(["algo=noveld", "seeds=2", "noveld.coefs=[0.005,0.5]", "noveld.normalize=false"])
+    assert config.noveld.coefs == (0.005, 0.5) and config.noveld.normalize is False
+    assert config.num_runs == 4 and config.run_sweep_values == (0.005, 0.005, 0.5, 0.5)
+    config = parse_args(["preset=ppo_mjx", "ppo.clip=0.25", "+ppo.epochs=2"])
+    assert (config.ppo.clip, config.ppo.epochs, config.ppo.unroll_length) == (0.25, 2, 16)
+    with pytest.raises(ConfigError, match=r"^ppo\.epochs='two' is not a valid integer$"):
+        parse_args(["algo=ppo", "ppo.epochs=two"])
+
+
+def test_the_preset_applies_only_the_sections_of_the_algorithm():
+    sac = parse_args(["preset=smoke"])
+    assert sac.sac.alpha_lr == 1e-3 and sac.mnse.inverse_hidden == (256, 256)  # smoke's MNSE width not applied
+    mnse = parse_args(["preset=smoke", "algo=mnse"])
+    assert mnse.mnse.inverse_hidden == (64, 64) and mnse.sac.alpha_lr == 1e-3
+    assert parse_args(["preset=smoke", "algo=td3"]).sac.alpha_lr == 3e-4  # td3 does not read sac
