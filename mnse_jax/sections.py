@@ -112,24 +112,6 @@ class TD3Config(Section):
         self._positive("policy_delay")
 
 
-class _Bonus(Section):
-    """What NovelD and MinRed share: a bonus coefficient, its sweep, a learning rate and hidden widths."""
-
-    coef: float
-    coefs: tuple[float, ...] | None
-    lr: float
-    hidden: tuple[int, ...]
-
-    def validate(self) -> None:
-        self._positive("coef", zero_ok=True)
-        self._positive("lr")
-        widths(self.key("hidden"), self.hidden)
-        if self.coefs is not None and (not self.coefs or any(float(v) < 0 for v in self.coefs)):
-            raise ConfigError(
-                f"{self.key('coefs')}={list(self.coefs)!r} is invalid; allowed: a non-empty list of numbers >= 0"
-            )
-
-
 _COEF_HELP = "intrinsic reward coefficient (paper's search: 5e-3 to 5e-1)"
 _COEFS_HELP = (
     "sweep: one run per (coefficient, seed) pair, all vmapped in one program, coefficient-major "
@@ -138,12 +120,27 @@ _COEFS_HELP = (
 
 
 @dataclass(frozen=True)
+class _Bonus(Section):
+    """What NovelD and MinRed share: a bonus coefficient and its sweep (then each one's lr and hidden widths)."""
+
+    coef: float = _f(0.05, _COEF_HELP)
+    coefs: tuple[float, ...] | None = _f(None, _COEFS_HELP)
+
+    def validate(self) -> None:
+        self._positive("coef", zero_ok=True)
+        self._positive("lr")
+        widths(self.key("hidden"), self.hidden)  # type: ignore[attr-defined]  # declared by each subclass
+        if self.coefs is not None and (not self.coefs or any(float(v) < 0 for v in self.coefs)):
+            raise ConfigError(
+                f"{self.key('coefs')}={list(self.coefs)!r} is invalid; allowed: a non-empty list of numbers >= 0"
+            )
+
+
+@dataclass(frozen=True)
 class NovelDConfig(_Bonus):
     """NovelD on SAC (algo=noveld; docs/baselines.md)."""
 
     name = "noveld"
-    coef: float = _f(0.05, _COEF_HELP)
-    coefs: tuple[float, ...] | None = _f(None, _COEFS_HELP)
     lr: float = _f(3e-4, "learning rate of the predictor (Adam)")
     hidden: tuple[int, ...] = _f((256, 256), "hidden widths of the random target and the predictor")
     alpha: float = _f(0.5, "alpha of the bonus max(n(s') - alpha n(s), 0)")
@@ -161,8 +158,6 @@ class MinRedConfig(_Bonus):
     """MinRed on SAC (algo=minred; docs/baselines.md)."""
 
     name = "minred"
-    coef: float = _f(0.05, _COEF_HELP)
-    coefs: tuple[float, ...] | None = _f(None, _COEFS_HELP)
     lr: float = _f(3e-4, "learning rate of the action model (Adam)")
     hidden: tuple[int, ...] = _f((256, 256), "hidden widths of the action model")
     importance: bool = _f(False, "weight the action model fit by pi/mu, clipped to [1e-4, 10]")
