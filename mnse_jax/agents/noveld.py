@@ -8,7 +8,8 @@ bonus is divided by a running mean of n(s'): the novelty shrinks as the predicto
 division `noveld.coef` would mean less and less over a run. docs/baselines.md discusses both choices.
 
 Each update, on one minibatch: the bonus from the current predictor, one predictor step, one SAC step on the
-batch with the augmented reward. `bonus_coef` (from `noveld.coef`) is a leaf of the state, so a sweep can vmap over it.
+batch with the augmented reward. `NovelDState.bonus_coef` (set from `noveld.coef`) is a leaf of the state, so a
+sweep can vmap over it.
 """
 
 from __future__ import annotations
