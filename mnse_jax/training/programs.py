@@ -49,32 +49,18 @@ def commit(tree: Any) -> Any:
     return jax.device_put(tree, jax.devices()[0])
 
 
-def run_sweep_values(config: TrainConfig) -> dict[str, tuple[float, ...]]:
-    """Agent-state leaf -> its value in each run, for every sweep of `config.algo` that `config` sets.
-
-    The registry's `sweeps` maps a configuration key (dotted for a section's key) to the leaf it sets; a sweep's
-    values repeat for every seed, coefficient-major like `TrainConfig.run_seeds` (run i: values[i // seeds]).
-    """
-    per_run = {}
-    for key, leaf in algorithms.get(config.algo).sweeps.items():
-        values = functools.reduce(getattr, key.split("."), config)
-        if values:
-            per_run[leaf] = tuple(float(v) for v in values for _ in range(config.seeds))
-    return per_run
-
-
 def _init_runs(trainer: Trainer) -> Any:
-    """`init(keys)` of every run: in a sweep, run i's agent gets its own value of each swept leaf."""
-    sweeps = run_sweep_values(trainer.config)
-    if not sweeps:
+    """`init(keys)` of every run: in a sweep (`TrainConfig.sweep_leaf`) run i's agent gets its own value of the leaf."""
+    values, leaf = trainer.config.run_sweep_values, trainer.config.sweep_leaf
+    if values is None:
         return jax.vmap(trainer.init)
 
-    def init_run(key: jax.Array, leaves: dict[str, jax.Array]) -> Any:
+    def init_with_value(key: jax.Array, value: jax.Array) -> Any:
         state = trainer.init(key)
-        return state.replace(agent=state.agent.replace(**leaves))
+        return state.replace(agent=state.agent.replace(**{leaf: value}))
 
-    per_run = {leaf: jnp.asarray(values, jnp.float32) for leaf, values in sweeps.items()}  # each (num_runs,)
-    return lambda keys: jax.vmap(init_run)(keys, per_run)
+    per_run = jnp.asarray(values, jnp.float32)  # (num_runs,)
+    return lambda keys: jax.vmap(init_with_value)(keys, per_run)
 
 
 _NAMES = ("init", "prefill", "chunk", "evaluate")
