@@ -33,7 +33,7 @@ MATCHED = {
     "buffer_size": 1_000_000,  # max_replay_size
     "actor_lr": 3e-4,  # learning_rate (Brax uses one rate for all three)
     "critic_lr": 3e-4,
-    "alpha_lr": 3e-4,
+    "sac.alpha_lr": 3e-4,
     "gamma": 0.99,  # discounting
     "tau": 0.005,  # tau
     "reward_scale": 1.0,  # reward_scaling
@@ -41,7 +41,7 @@ MATCHED = {
     "hidden": (256, 256),  # hidden_layer_sizes (Brax's default)
     "episode_length": 1000,  # episode_length, action_repeat = 1
     "eval_episodes": 128,  # num_eval_envs, deterministic_eval = True
-    "target_entropy": -4.0,  # -0.5 * |A| for ant (|A| = 8), Brax's hard-coded value
+    "sac.target_entropy": -4.0,  # -0.5 * |A| for ant (|A| = 8), Brax's hard-coded value
 }
 
 

@@ -22,6 +22,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
+from benchmarks.throughput.settings import hidden_sizes
 from mnse_jax import TrainConfig
 from mnse_jax.agents import make_agent
 from mnse_jax.provenance import provenance
@@ -67,9 +68,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         parser.error(f"--algos={a.algos!r}: allowed are comma-separated off-policy algos (sac, mnse, td3, ...)")
     results: dict[str, dict[str, float]] = {}
     for algo in algos:
-        config = TrainConfig(
-            env="ant", algo=algo, batch_size=a.batch, hidden=hidden, inverse_hidden=hidden, bonus_hidden=hidden
-        )
+        config = TrainConfig.from_preset("fast", env="ant", algo=algo, batch_size=a.batch, **hidden_sizes(algo, hidden))
         results[algo] = update_cost(config, a.obs, a.act)
     base = results[algos[0]]
     print(f"{'algo':8s} {'MFLOP / update':>15s} {'MB accessed':>12s} {'FLOPs / ' + algos[0]:>12s}")

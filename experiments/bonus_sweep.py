@@ -36,7 +36,6 @@ SMOKE = (  # seconds on a CPU: pointmass, tiny networks, a few chunks
     "env=pointmass",
     "num_envs=8",
     "hidden=[32,32]",
-    "bonus_hidden=[32,32]",
     "total_steps=2400",
     "learning_starts=400",
     "log_every=400",
@@ -51,7 +50,7 @@ RUN = "run"  # the sweep's run directory under --out
 
 def per_coef(values: Any, config: TrainConfig) -> np.ndarray:
     """(len(bonus_coefs), seeds) view of one metric entry over the sweep's coefficient-major runs."""
-    return np.asarray(values, dtype=float).reshape(len(config.bonus_coefs or ()), config.seeds)
+    return np.asarray(values, dtype=float).reshape(len(config.sweep_values or ()), config.seeds)
 
 
 def summary_of(
@@ -65,7 +64,7 @@ def summary_of(
     entropy = per_coef(evals[-1]["eval/next_state_entropy"], config)
     last = records[-1]
     results = {}
-    for i, coef in enumerate(config.bonus_coefs or ()):
+    for i, coef in enumerate(config.sweep_values or ()):
         final = returns[-1, i].tolist()
         results[f"{coef:g}"] = {
             "final_eval_return": final,
@@ -80,7 +79,7 @@ def summary_of(
         "finished": last.get("env_steps") == config.total_env_steps,
         "env_steps": [int(r["env_steps"]) for r in evals],
         "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(config).items()},
-        "coefs": list(config.bonus_coefs or ()),
+        "coefs": list(config.sweep_values or ()),
         "results": results,
         "best_coef_by_mean_final_return": max(results, key=lambda c: np.mean(results[c]["final_eval_return"])),
     }
@@ -107,7 +106,8 @@ def main(argv: list[str] | None = None) -> dict:
         except ValueError:
             parser.error(f"--coefs={args.coefs!r} is not a comma-separated list of numbers")
         coef_list = "[" + ",".join(f"{c:g}" for c in coefs) + "]"
-        base = [*(SMOKE if args.smoke else ()), f"algo={args.algo}", f"bonus_coefs={coef_list}"]
+        smoke = [*SMOKE, f"{args.algo}.hidden=[32,32]"] if args.smoke else []
+        base = [*smoke, f"algo={args.algo}", f"{args.algo}.coefs={coef_list}"]
         config = parse_args([*base, *args.overrides])
         start = time.perf_counter()
         run(config, run_dir=run_dir)

@@ -24,8 +24,8 @@ from mnse_jax.metrics import read_metrics
 
 METHODS = {
     "sac": ["algo=sac"],
-    "mnse": ["algo=mnse", "theta_estimator=model"],
-    "mnse_paper": ["algo=mnse", "theta_estimator=paper"],
+    "mnse": ["algo=mnse", "mnse.theta_estimator=model"],
+    "mnse_paper": ["algo=mnse", "mnse.theta_estimator=paper"],
 }
 SETTINGS = {"ant_y": ("ant", "y"), "ant_u": ("ant", "u"), "halfcheetah_y": ("halfcheetah", "y")}
 CONFIGS = {f"{s}_{m}": (s, m) for s in SETTINGS for m in METHODS}

@@ -1,4 +1,4 @@
-"""Learned forward model g(s, a) ~ E[s' | s, a] for MNSE's `theta_estimator=model` (docs/mnse.md, section 3b).
+"""Learned forward model g(s, a) ~ E[s' | s, a] for MNSE's `mnse.theta_estimator=model` (docs/mnse.md, section 3b).
 
 The theta step needs d s'/d a, which a simulator without gradients does not give; g is an MLP on the (normalized)
 observation and the environment action, fit by mean squared error on each replay minibatch with its own Adam.

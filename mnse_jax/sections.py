@@ -96,7 +96,9 @@ class MNSEConfig(Section):
     def validate(self) -> None:
         allowed(self.key("theta_estimator"), self.theta_estimator, ("model", "paper", "score"))
         if not 0.0 <= self.slope_floor < 1.0:
-            raise ConfigError(f"{self.key('slope_floor')}={self.slope_floor!r} is out of range; allowed: 0 <= value < 1")
+            raise ConfigError(
+                f"{self.key('slope_floor')}={self.slope_floor!r} is out of range; allowed: 0 <= value < 1"
+            )
         allowed(self.key("theta_baseline"), self.theta_baseline, ("none", "mean"))
         self._positive("mapping_bins", "inverse_bins", "theta_lr", "inverse_lr")
         widths(self.key("inverse_hidden"), self.inverse_hidden)

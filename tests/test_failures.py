@@ -62,8 +62,8 @@ def one_line(text: str) -> str:
 
 # ------------------------------------------------------------------------------------------- divergence
 def test_divergence_through_a_config_value_exits_3_without_a_checkpoint(tmp_path, capsys):
-    """init_alpha=1e38 (the issue's reproduction): one line naming the quantity, seed, env step; exit 3."""
-    assert main([*ARGS, "init_alpha=1e38", f"run_dir={tmp_path / 'r'}"]) == 3
+    """sac.init_alpha=1e38 (the issue's reproduction): one line naming the quantity, seed, env step; exit 3."""
+    assert main([*ARGS, "sac.init_alpha=1e38", f"run_dir={tmp_path / 'r'}"]) == 3
     line = one_line(capsys.readouterr().err)
     assert line.startswith("error: diverged: seed 0: ") and "env step 800" in line and "chunk 1" in line
     assert steps(tmp_path / "r") == []  # the diverged state was not saved

@@ -129,4 +129,4 @@ def test_env_ant_eap_alone_trains_mnse():
     from mnse_jax.cli import parse_args
 
     config = parse_args(["env=ant", "eap=0.4"])
-    assert config.algo == "mnse" and config.ctrl_cost_on == "y" and config.mnse_slope_floor == 0.1
+    assert config.algo == "mnse" and config.ctrl_cost_on == "y" and config.mnse.slope_floor == 0.1

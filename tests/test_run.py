@@ -238,10 +238,8 @@ def test_an_off_policy_checkpoint_written_before_the_training_package_restores(t
 
 def test_sweep_values_come_from_the_registry():
     """Each swept agent leaf gets its value per run, coefficient-major; algorithms without the sweep get none."""
-    from mnse_jax.training.programs import run_sweep_values
-
-    config = tiny(algo="noveld", seeds=2, bonus_coefs=(0.01, 0.5))
-    assert run_sweep_values(config) == {"bonus_coef": (0.01, 0.01, 0.5, 0.5)}
-    assert len(config.run_seeds) == 4
-    assert run_sweep_values(tiny(algo="noveld", seeds=2)) == {}
-    assert run_sweep_values(tiny(algo="sac")) == {}
+    config = tiny(algo="noveld", seeds=2, **{"noveld.coefs": (0.01, 0.5)})
+    assert config.sweep_leaf == "bonus_coef" and config.run_sweep_values == (0.01, 0.01, 0.5, 0.5)
+    assert config.run_seeds == (0, 1, 0, 1)
+    assert tiny(algo="noveld", seeds=2).run_sweep_values is None
+    assert tiny(algo="sac").run_sweep_values is None

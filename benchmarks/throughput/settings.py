@@ -9,8 +9,11 @@ import math
 from pathlib import Path
 from typing import Any
 
+from mnse_jax import algorithms
 from mnse_jax.cli import FIELDS
 from mnse_jax.config import TrainConfig
+from mnse_jax.sections import SECTIONS as CONFIG_SECTIONS
+from mnse_jax.sections import section_fields
 
 # Default order: compile first, so its numbers are those of a cold process (as a user's first run); physics
 # last, the least likely to change between commits, so a tight --budget-s cuts it first.
@@ -86,7 +89,9 @@ def overrides(a: argparse.Namespace) -> dict[str, Any]:
     out = {}
     for item in a.set or []:
         key, sep, text = item.partition("=")
-        if not sep or key not in FIELDS:
+        section, dot, name = key.partition(".")
+        known = name in section_fields(section) if dot and section in CONFIG_SECTIONS else key in FIELDS
+        if not sep or not known:
             raise ValueError(f"--set {item!r} is not KEY=VALUE with KEY a TrainConfig field (mnse_jax.train --help)")
         try:
             out[key] = ast.literal_eval(text)
@@ -95,18 +100,27 @@ def overrides(a: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
+SECTION_HIDDEN = {"mnse": "mnse.inverse_hidden", "noveld": "noveld.hidden", "minred": "minred.hidden"}
+"""The hidden widths of each section's own networks (set only for an algorithm that reads the section)."""
+
+
+def hidden_sizes(algo: str, hidden: tuple[int, ...]) -> dict[str, tuple[int, ...]]:
+    """`hidden` for the actor and critics and for every extra network that `algo` has."""
+    sections = algorithms.get(algo).sections
+    return {"hidden": hidden, **{key: hidden for name, key in SECTION_HIDDEN.items() if name in sections}}
+
+
 def base_config(a: argparse.Namespace, env: str, **kw: Any) -> TrainConfig:
-    hidden = tuple(ints(a.hidden))
+    given = {**overrides(a), **kw}
     sizes = dict(
-        hidden=hidden,
-        inverse_hidden=hidden,
+        **hidden_sizes(given.get("algo", TrainConfig.algo), tuple(ints(a.hidden))),
         batch_size=a.batch_size,
         buffer_size=a.buffer_size,
         episode_length=a.episode_length,
         total_steps=max(a.buffer_size, 20_000),  # above the fast preset's 10k learning starts
         progress=False,
     )
-    return TrainConfig.from_preset("fast", env=env, **{**sizes, **overrides(a), **kw})
+    return TrainConfig.from_preset("fast", env=env, **{**sizes, **given})
 
 
 def train_config(a: argparse.Namespace, algo: str, n: int, ratio: float, seeds: int) -> TrainConfig:

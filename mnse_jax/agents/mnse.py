@@ -43,7 +43,7 @@ class MNSEState:
 
 @struct.dataclass
 class MNSEModelState(MNSEState):
-    """`MNSEState` plus the forward model g(s, a) of `theta_estimator=model` (a subclass, so that the state of
+    """`MNSEState` plus the forward model g(s, a) of `mnse.theta_estimator=model` (a subclass, so that the state of
     the other estimators keeps its pytree and their checkpoints restore)."""
 
     model: PyTree
@@ -53,10 +53,10 @@ class MNSEModelState(MNSEState):
 def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
     """MNSE on top of SAC's parts; the inner action is stored in `extras["e"]` for diagnostics."""
     sac = make_sac_parts(config, obs_size, act_size)
-    floor = config.mnse_slope_floor
-    use_model = config.theta_estimator == "model"
-    model_net = ForwardModel(obs_size, tuple(config.inverse_hidden))  # swish: dg/da is continuous
-    model_tx = optax.adam(config.inverse_lr)
+    floor = config.mnse.slope_floor
+    use_model = config.mnse.theta_estimator == "model"
+    model_net = ForwardModel(obs_size, tuple(config.mnse.inverse_hidden))  # swish: dg/da is continuous
+    model_tx = optax.adam(config.mnse.inverse_lr)
     inverse_net = inverse_dynamics.InverseDynamics(
         act_size, config.mnse.inverse_bins, tuple(config.mnse.inverse_hidden), ACTIVATIONS[config.activation]
     )

@@ -1,13 +1,12 @@
 """The run's four compiled programs: per-run keys, vmapped and jitted trainer functions, ahead-of-time compilation.
 
 `compile_trainer` vmaps the trainer's pure per-seed functions over the runs (seeds, times the values of a sweep
-such as `bonus_coefs`) and jits them; `compile_ahead` compiles all four concurrently before a run starts. The host
+such as `noveld.coefs`) and jits them; `compile_ahead` compiles all four concurrently before a run starts. The host
 loop (`training.loop`) and the benchmarks both build their programs here.
 """
 
 from __future__ import annotations
 
-import functools
 import time
 from collections.abc import Collection
 from concurrent.futures import ThreadPoolExecutor
@@ -17,7 +16,6 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from mnse_jax import algorithms
 from mnse_jax.config import TrainConfig
 from mnse_jax.training.base import Trainer
 
