@@ -4,8 +4,8 @@
     python -m experiments.bonus_sweep --algo minred --smoke --out /tmp/sweep     # CPU, pointmass, 1-2 min
     python -m experiments.bonus_sweep --algo noveld --out results/sweep_noveld_ant --summarize-only
 
-A thin wrapper over the trainer's `bonus_coefs` key: `python -m mnse_jax.train algo=noveld seeds=3
-bonus_coefs=[0.005,0.015,0.05,0.15,0.5]` trains every (coefficient, seed) pair vmapped in one chunk program, with
+A thin wrapper over the trainer's `noveld.coefs` / `minred.coefs` key: `python -m mnse_jax.train algo=noveld seeds=3
+noveld.coefs=[0.005,0.015,0.05,0.15,0.5]` trains every (coefficient, seed) pair vmapped in one chunk program, with
 the ordinary host loop, so metrics stream to `--out/run/metrics.jsonl` per chunk, checkpoints are written as
 usual and a stopped sweep resumes (`python -m mnse_jax.train resume=<out>/run`). Extra `key=value` arguments after
 `--` go to the TrainConfig. Writes `summary.json` under --out (also after a stopped run, from what finished, with
@@ -49,7 +49,7 @@ RUN = "run"  # the sweep's run directory under --out
 
 
 def per_coef(values: Any, config: TrainConfig) -> np.ndarray:
-    """(len(bonus_coefs), seeds) view of one metric entry over the sweep's coefficient-major runs."""
+    """(len(coefs), seeds) view of one metric entry over the sweep's coefficient-major runs."""
     return np.asarray(values, dtype=float).reshape(len(config.sweep_values or ()), config.seeds)
 
 
