@@ -18,10 +18,11 @@ from omegaconf.errors import OmegaConfBaseException
 
 from mnse_jax import algorithms
 from mnse_jax.config import _TOP as FIELDS
-from mnse_jax.config import BACKENDS, PRESETS, SECTIONS, ConfigError, TrainConfig, as_dict, unused_section_error
+from mnse_jax.config import PRESETS, SECTIONS, ConfigError, TrainConfig, as_dict, unused_section_error
 from mnse_jax.config_compat import RENAMED, is_old_form, translate
 from mnse_jax.presets import preset_values
 from mnse_jax.sections import section_fields
+from mnse_jax.validation import BACKENDS
 
 CONFIG_FILE = "config.yaml"  # a run directory's saved configuration (written by the host loop)
 # What `run` takes on resume: keys that do not change what the run computes.
