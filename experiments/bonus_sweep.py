@@ -24,7 +24,7 @@ from typing import Any
 import numpy as np
 
 from mnse_jax.cli import parse_args
-from mnse_jax.config import TrainConfig
+from mnse_jax.config import TrainConfig, as_dict
 from mnse_jax.metrics import read_metrics
 from mnse_jax.provenance import provenance
 from mnse_jax.stats import summarize
@@ -78,7 +78,7 @@ def summary_of(
         "wall_s": wall_s,
         "finished": last.get("env_steps") == config.total_env_steps,
         "env_steps": [int(r["env_steps"]) for r in evals],
-        "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(config).items()},
+        "config": as_dict(config),
         "coefs": list(config.sweep_values or ()),
         "results": results,
         "best_coef_by_mean_final_return": max(results, key=lambda c: np.mean(results[c]["final_eval_return"])),

@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 
 from mnse_jax.cli import parse_args
+from mnse_jax.config import as_dict
 from mnse_jax.metrics import read_metrics
 from mnse_jax.provenance import provenance
 from mnse_jax.stats import summarize
@@ -46,7 +47,7 @@ def train_and_summarize(args: list[str], run_dir: Path) -> dict:
     returns = final["eval/episode_return"]
     sps = [r["env_steps_per_s"] for r in records[1:]]  # the first chunk includes compilation
     return {
-        "config": {k: (list(v) if isinstance(v, tuple) else v) for k, v in vars(config).items()},
+        "config": as_dict(config),
         "wall_s": wall,
         "first_chunk_s": records[0]["time_s"],
         "aggregate_env_steps_per_s_median": float(np.median(sps)) if sps else None,
