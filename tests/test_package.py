@@ -10,10 +10,6 @@ import pytest
 
 PACKAGE = Path(__file__).resolve().parents[1] / "mnse_jax"
 MAX_LINES = 300
-# Modules allowed over MAX_LINES, each with the reason it is not split (yet).
-LONG_MODULES: dict[str, str] = {
-    "config.py": "the flat TrainConfig with a help text per field; being split into per-algorithm sections",
-}
 
 
 def module_name(path: Path) -> str:
@@ -120,7 +116,7 @@ def test_no_import_cycle_in_the_package(function_level):
 
 def test_no_module_over_300_lines():
     lengths = {str(p.relative_to(PACKAGE)): len(p.read_text().splitlines()) for p in MODULES.values()}
-    long = {name: n for name, n in lengths.items() if n > MAX_LINES and name not in LONG_MODULES}
+    long = {name: n for name, n in lengths.items() if n > MAX_LINES}
     assert not long, f"modules over {MAX_LINES} lines: {long}"
 
 
