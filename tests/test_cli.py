@@ -84,7 +84,7 @@ def test_dotted_keys_are_typed_and_reach_their_section():
 
 
 def test_the_preset_applies_only_the_sections_of_the_algorithm():
-    sac = parse_args(["preset=smoke"])
+    sac = parse_args(["preset=smoke", "algo=sac"])
     assert sac.sac.alpha_lr == 1e-3 and sac.mnse.inverse_hidden == (256, 256)  # smoke's MNSE width not applied
     mnse = parse_args(["preset=smoke", "algo=mnse"])
     assert mnse.mnse.inverse_hidden == (64, 64) and mnse.sac.alpha_lr == 1e-3

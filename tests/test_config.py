@@ -33,7 +33,7 @@ def test_every_registry_section_is_a_field_of_train_config():
 @pytest.mark.parametrize(
     ("preset", "expected"),
     [
-        ("fast", {"algo": "sac", "num_envs": 128, "batch_size": 256, "sac.alpha_lr": 3e-4}),
+        ("fast", {"algo": "mnse", "num_envs": 128, "batch_size": 256, "sac.alpha_lr": 3e-4}),
         ("paper", {"num_envs": 1, "batch_size": 64, "learning_starts": 100_000, "sac.alpha_lr": 3e-4}),
         ("smoke", {"num_envs": 16, "total_steps": 12_000, "hidden": (64, 64), "sac.alpha_lr": 1e-3}),
         ("td3_paper", {"algo": "td3", "hidden": (400, 300), "actor_lr": 1e-3, "td3.policy_delay": 2}),
@@ -76,7 +76,7 @@ def test_a_changed_section_that_the_algorithm_does_not_read_is_an_error():
     with pytest.raises(ConfigError, match=message):
         TrainConfig(algo="sac", td3=TD3Config(policy_delay=5))
     with pytest.raises(ConfigError, match=message):
-        TrainConfig.from_preset("fast", **{"td3.policy_delay": 5})
+        TrainConfig.from_preset("fast", algo="sac", **{"td3.policy_delay": 5})
     with pytest.raises(ConfigError, match=r"^mnse\.theta_lr is a mnse setting; algo=sac"):
         TrainConfig.from_preset("smoke", algo="mnse", **{"mnse.theta_lr": 1e-3}).replace(algo="sac")
     assert TrainConfig(algo="sac", td3=TD3Config()).td3 == TD3Config()  # defaults are fine
@@ -170,7 +170,7 @@ def test_an_untranslatable_old_config_yaml_is_refused_in_one_line(tmp_path, chan
 
 def test_resume_of_an_old_form_run_matches_what_the_old_code_wrote(tmp_path):
     """The old code resumed this run to 5000 steps; the translated configuration gives the same rows, bitwise."""
-    from mnse_jax.run import run
+    from mnse_jax.training.loop import run
 
     run_dir = _old_form(tmp_path)
     run(parse_args([f"resume={run_dir}", "total_steps=5000"]))

@@ -169,8 +169,12 @@ def test_cli_rejects_bad_input_in_one_line(tmp_path, arg, message):
 def test_cli_help_lists_every_key(tmp_path):
     proc = cli("--help", cwd=tmp_path)
     assert proc.returncode == 0
-    for field in TrainConfig.__dataclass_fields__:
-        assert f"  {field}=" in proc.stdout, field
+    from mnse_jax.sections import SECTIONS, section_fields
+
+    keys = [f for f in TrainConfig.__dataclass_fields__ if f not in SECTIONS]
+    keys += [f"{s}.{f}" for s in SECTIONS for f in section_fields(s)]
+    for key in keys:
+        assert f"  {key}=" in proc.stdout, key
 
 
 def test_resume_of_missing_directory_is_one_line_error(tmp_path):
