@@ -170,6 +170,7 @@ def test_bad_input_raises() -> None:
         am.init_theta(ACT_DIM, 0)
 
 
+@pytest.mark.perf  # reads the HLO text: pins that the gradient has no scatter-add
 def test_segment_lookups_equal_indexing_and_their_gradients_have_no_scatter() -> None:
     """The masked-sum lookup equals table[d, idx]; the theta gradients lower without a scatter."""
     theta = _theta(4)

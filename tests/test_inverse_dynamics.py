@@ -148,6 +148,7 @@ def test_mle_recovers_known_conditional() -> None:
     assert float(jnp.mean(tv)) < 0.06, float(jnp.mean(tv))
 
 
+@pytest.mark.perf  # reads the HLO text: pins that the gradient has no scatter-add
 def test_log_prob_per_dim_equals_indexing_and_its_gradient_has_no_scatter():
     logits = jax.random.normal(jax.random.PRNGKey(0), (32, 3, 20))
     e = jax.random.uniform(jax.random.PRNGKey(1), (32, 3), minval=-1.0, maxval=1.0)
