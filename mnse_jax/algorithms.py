@@ -33,7 +33,8 @@ class Algorithm:
     (`TrainConfig.sweep`, `TrainConfig.run_sweep_values`); the key's field is a tuple of floats or None (no sweep).
     """
     step_metrics: str | None = None
-    """`"module:function"` of `(extras, config) -> metrics`: per-step diagnostics from the agent's action extras."""
+    """`"module:function"` of `(extras, config, eap) -> metrics`: per-step diagnostics from the agent's action extras
+    (`eap`: the run's EAP, `training.base.run_eap`)."""
 
     def load(self, attr: Literal["agent", "step_metrics"]) -> Callable[..., Any]:
         """The function that `attr` names, imported now."""

@@ -54,6 +54,12 @@ class TrainConfig:
     env: str = _f("pointmass", "environment: ant, halfcheetah, hopper, walker2d, humanoid, pointmass, onestep")
     actuator: str = _f("default", "actuator nonlinearity: default (paper table 2), none, saturation, deadzone")
     eap: float = _f(1.0, "effective action proportion of the actuator, in (0, 1]; 1 = no nonlinearity")
+    eaps: tuple[float, ...] | None = _f(
+        None,
+        "sweep: one run per (EAP, seed) pair, all vmapped in one program, EAP-major (run i: eaps[i // seeds], "
+        "seed + i % seeds); the EAP is then a traced value of the env state; null = eap for every seed. One sweep "
+        "key at a time (not with noveld.coefs / minred.coefs)",
+    )
     backend: str = _f("mjx", "Brax physics backend for the MuJoCo environments")
     episode_length: int = _f(1000, "time limit in environment steps (a truncation, not a termination)")
     solver_iterations: int | None = _f(None, "MuJoCo solver iterations; null keeps Brax's per-env setting")
@@ -133,6 +139,8 @@ class TrainConfig:
     # --- runs trained together
     @property
     def _sweep(self) -> tuple[str, tuple[float, ...]] | None:
+        if self.eaps is not None:  # the trainer's own sweep: leaf "eap" is the env states' info["eap"]
+            return "eap", tuple(float(v) for v in self.eaps)
         for key, leaf in algorithms.get(self.algo).sweeps.items():
             section, _, name = key.partition(".")
             values = getattr(getattr(self, section), name)
@@ -142,7 +150,7 @@ class TrainConfig:
 
     @property
     def sweep_leaf(self) -> str | None:
-        """The agent-state leaf that each run of a sweep sets (`Algorithm.sweeps`); None outside a sweep."""
+        """The leaf that each run of a sweep sets: "eap" (`eaps`), or an agent-state leaf (`Algorithm.sweeps`)."""
         return self._sweep[0] if self._sweep else None
 
     @property
@@ -166,6 +174,19 @@ class TrainConfig:
         if self.sweep_values is None:
             return None
         return tuple(v for v in self.sweep_values for _ in range(self.seeds))
+
+    @property
+    def run_labels(self) -> dict[str, Any]:
+        """What tells the runs apart, for every metrics row: `run_seed`, `run_eap` and, in a sweep of an agent leaf,
+        `run_<leaf>` (e.g. `run_bonus_coef`); a number for one run, a list (one entry per run) for several."""
+        values = self.run_sweep_values
+        labels: dict[str, Any] = {
+            "run_seed": list(self.run_seeds),
+            "run_eap": list(values) if self.sweep_leaf == "eap" else [self.eap] * self.num_runs,
+        }
+        if values is not None and self.sweep_leaf != "eap":
+            labels[f"run_{self.sweep_leaf}"] = list(values)
+        return {k: v[0] if self.num_runs == 1 else v for k, v in labels.items()}
 
     # --- derived schedule (per seed)
     @property

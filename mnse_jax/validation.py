@@ -25,6 +25,16 @@ def unused_section_error(key: str, algo: str) -> ConfigError:
     )
 
 
+def _check_eaps(c: TrainConfig) -> None:
+    """`eaps`: a non-empty list of values in (0, 1], and the only sweep key that is set."""
+    if not c.eaps or any(isinstance(v, bool) or not 0.0 < float(v) <= 1.0 for v in c.eaps):
+        raise ConfigError(f"eaps={list(c.eaps)!r} is invalid; allowed: a non-empty list of numbers in (0, 1]")
+    for key in algorithms.get(c.algo).sweeps:
+        section, _, name = key.partition(".")
+        if getattr(getattr(c, section), name) is not None:
+            raise ConfigError(f"eaps and {key} are both set; allowed: one sweep key at a time")
+
+
 def validate(c: TrainConfig) -> None:
     """Raise ConfigError (one line) for the first value outside what is allowed."""
     from mnse_jax.envs import ACTUATORS, ENV_NAMES  # late import: envs imports brax
@@ -38,6 +48,8 @@ def validate(c: TrainConfig) -> None:
     allowed("preset", c.preset, tuple(PRESETS))
     if not 0.0 < c.eap <= 1.0:
         raise ConfigError(f"eap={c.eap!r} is out of range; allowed: 0 < eap <= 1")
+    if c.eaps is not None:
+        _check_eaps(c)
     for name in ("episode_length", "seeds", "num_envs", "total_steps", "log_every", "eval_every", "eval_episodes"):
         positive(name, getattr(c, name))
     for name in ("checkpoint_every", "batch_size", "buffer_size", "update_unroll"):

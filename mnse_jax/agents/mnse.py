@@ -174,9 +174,12 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
     return Agent(init=init, act=act, mode=act_mode, random_act=random_act, update=update)
 
 
-def step_metrics(extras: dict[str, jax.Array], config: TrainConfig) -> Metrics:
-    """The inner actions e through the identity map: the redundant share that f_theta is compared with."""
+def step_metrics(extras: dict[str, jax.Array], config: TrainConfig, eap: float | jax.Array | None = None) -> Metrics:
+    """The inner actions e through the identity map: the redundant share that f_theta is compared with.
+
+    `eap`: the run's EAP (a number, or (num_envs, 1) in an `eaps` sweep: `training.base.run_eap`); None: config.eap.
+    """
     from mnse_jax.envs import DEFAULT_ACTUATOR, redundant_mask  # late: envs imports brax
 
     actuator = DEFAULT_ACTUATOR[config.env] if config.actuator == "default" else config.actuator
-    return {"inner_redundant_fraction": jnp.mean(redundant_mask(extras["e"], config.eap, actuator))}
+    return {"inner_redundant_fraction": jnp.mean(redundant_mask(extras["e"], config.eap if eap is None else eap, actuator))}

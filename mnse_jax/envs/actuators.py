@@ -93,25 +93,38 @@ class ActuatorWrapper(Wrapper):
     ``state.info["redundant_fraction"]`` (float32 scalar per env) is the share of action components in
     the redundant region on the last step; reset sets it to 0.0 so the pytree structure never changes.
     The inner env (and so its control cost) sees the actuator output y, i.e. the effort really applied.
+
+    ``eap_in_state=True`` makes the EAP a traced value of the env state instead of a compile-time constant:
+    reset stores ``info["eap"]`` (float32 scalar, ``eap`` until someone overwrites it, as the trainer does for
+    each run of an ``eaps`` sweep) and every step reads it from there (``eap_of``), so one traced program serves
+    any EAP. The default (False) keeps the constant and today's pytree and numbers exactly.
     """
 
-    def __init__(self, env: Env, kind: str, eap: float) -> None:
+    def __init__(self, env: Env, kind: str, eap: float, eap_in_state: bool = False) -> None:
         super().__init__(env)
         check_kind(kind)
         check_eap(eap)
         self.kind = kind
         self.eap = eap
+        self.eap_in_state = bool(eap_in_state)
+
+    def eap_of(self, state: State) -> float | jax.Array:
+        """The EAP that acts on ``state``: ``info["eap"]`` with ``eap_in_state``, else the constant."""
+        return state.info["eap"] if self.eap_in_state else self.eap
 
     def reset(self, rng: jax.Array) -> State:
-        """Reset the inner env and initialise ``info["redundant_fraction"]`` to 0.0."""
+        """Reset the inner env and initialise ``info["redundant_fraction"]`` to 0.0 (and ``info["eap"]``)."""
         state = self.env.reset(rng)
         info = {**state.info, "redundant_fraction": jnp.zeros((), jnp.float32)}
+        if self.eap_in_state:
+            info["eap"] = jnp.asarray(self.eap, jnp.float32)
         return state.replace(info=info)
 
     def step(self, state: State, action: jax.Array) -> State:
         """Transform the action through the actuator, step the inner env, record the redundant share."""
+        eap = self.eap_of(state)
         u = jnp.clip(action, -1.0, 1.0)  # (act_dim,)
-        y = apply_actuator(u, self.eap, self.kind)  # (act_dim,)
-        frac = jnp.mean(redundant_mask(u, self.eap, self.kind).astype(jnp.float32), axis=-1)  # ()
+        y = apply_actuator(u, eap, self.kind)  # (act_dim,)
+        frac = jnp.mean(redundant_mask(u, eap, self.kind).astype(jnp.float32), axis=-1)  # ()
         nstate = self.env.step(state, y)
         return nstate.replace(info={**nstate.info, "redundant_fraction": frac})

@@ -74,7 +74,7 @@ class CtrlCostOnU(Wrapper):
     def step(self, state: State, action: jax.Array) -> State:
         """Step the actuator-wrapped env and move the control cost from y to u (same dynamics)."""
         u = jnp.clip(action, -1.0, 1.0)  # (act_dim,)
-        y = apply_actuator(u, self.env.eap, self.env.kind)  # what the inner env received
+        y = apply_actuator(u, self.env.eap_of(state), self.env.kind)  # what the inner env received
         nstate = self.env.step(state, action)
         delta = reward_correction(u, y, self.cost)  # ()
         metrics = dict(nstate.metrics)

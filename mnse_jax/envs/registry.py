@@ -142,6 +142,7 @@ def make(
     fresh_reset: bool | None = None,
     base: Env | None = None,
     ctrl_cost_on: str = "y",
+    eap_in_state: bool = False,
 ) -> Env:
     """Return AutoReset(Episode(Actuator(TracedOnce(base)))) for env ``name`` (no AutoReset if ``auto_reset=False``).
 
@@ -152,7 +153,8 @@ def make(
     ``TracedOnce`` layer of another stack (``traced(other)``) to build on, so both share one trace of the physics;
     it fixes the physics, so ``backend`` and the solver settings must then be left at their defaults
     (``make_pair`` builds such a pair). ``ctrl_cost_on``: "y" (the env's control cost on the actuator output) or
-    "u" (the same cost on the policy action; ``envs.ctrl_cost``).
+    "u" (the same cost on the policy action; ``envs.ctrl_cost``). ``eap_in_state``: the actuator reads its EAP
+    from ``state.info["eap"]`` (set to ``eap`` at reset; a traced value, see ``ActuatorWrapper``).
     """
     entry = get(name)
     actuator = resolve_actuator(name, actuator)
@@ -179,7 +181,7 @@ def make(
             f"backend={backend!r}, solver_iterations={solver_iterations!r}, ls_iterations={ls_iterations!r} with "
             "base=...: the base env fixes the physics; leave them at their defaults"
         )
-    env = place_ctrl_cost(ActuatorWrapper(base, actuator, float(eap)), name, base.env, ctrl_cost_on)
+    env = place_ctrl_cost(ActuatorWrapper(base, actuator, float(eap), eap_in_state), name, base.env, ctrl_cost_on)
     env = EpisodeWrapper(env, episode_length, action_repeat=1)
     if auto_reset:
         env = AutoResetWrapper(env, fresh_reset=fresh_reset)

@@ -139,12 +139,27 @@ def make_envs(config: TrainConfig, *, env: Env | None = None, eval_env: Env | No
         solver_iterations=config.solver_iterations,
         ls_iterations=config.ls_iterations,
         ctrl_cost_on=config.ctrl_cost_on,
+        eap_in_state=config.eaps is not None,  # an EAP sweep: each run's EAP is a traced value of its env states
     )
     if env is None and eval_env is None:  # one trace of the physics for both (envs.TracedOnce)
         return make_env_pair(config.env, **env_kwargs)
     env = env or make_env(config.env, **env_kwargs)
     eval_env = eval_env or make_env(config.env, auto_reset=False, **env_kwargs)
     return env, eval_env
+
+
+def with_eap(env_state: State, eap: jax.Array) -> State:
+    """`env_state` (batched over envs) acting with EAP `eap` (a () scalar); needs an `eap_in_state` actuator."""
+    if "eap" not in env_state.info:
+        raise ValueError("with_eap needs an env built with eap_in_state=True (a config with eaps set)")
+    info = {**env_state.info, "eap": jnp.broadcast_to(jnp.asarray(eap, jnp.float32), env_state.info["eap"].shape)}
+    return env_state.replace(info=info)
+
+
+def run_eap(state: LoopState, config: TrainConfig) -> float | jax.Array:
+    """The EAP of this run: the constant `config.eap`, or (num_envs, 1) from the env states in an `eaps` sweep."""
+    info = state.env_state.info
+    return info["eap"][:, None] if "eap" in info else config.eap
 
 
 def observation_norm(config: TrainConfig) -> Norm:

@@ -202,7 +202,7 @@ def _run_locked(
                 if (chunk + 1) % config.chunks_per_eval == 0 or last:
                     record.update(_host(fns.evaluate(state), seeds))
                 diverged = guard.mark(record, seeds)
-                writer.write(record)
+                writer.write({"chunk": chunk + 1, **config.run_labels, **record})  # run_seed, run_eap, ...
                 guard.stop_if_diverged(diverged, record, run_dir, ckpt.latest_step())
                 chunks_done = chunk + 1
                 if bar is not None:

@@ -26,6 +26,7 @@ from mnse_jax.training.base import (
     loop_fields,
     make_envs,
     observation_norm,
+    run_eap,
     strong,
     summarize_chunk,
     track_episodes,
@@ -124,7 +125,7 @@ def make_off_policy_trainer(config: TrainConfig, *, env: Env | None = None, eval
             **fields,
         )
         if step_metrics is not None:  # the algorithm's own diagnostics of its action extras
-            metrics.update(step_metrics(extras, config))
+            metrics.update(step_metrics(extras, config, run_eap(state, config)))
         return new_state, metrics
 
     update_agent = make_update_agent(config, agent)

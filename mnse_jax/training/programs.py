@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from mnse_jax.config import TrainConfig
-from mnse_jax.training.base import Trainer
+from mnse_jax.training.base import Trainer, with_eap
 
 
 def seed_keys(config: TrainConfig) -> jax.Array:
@@ -48,13 +48,16 @@ def commit(tree: Any) -> Any:
 
 
 def _init_runs(trainer: Trainer) -> Any:
-    """`init(keys)` of every run: in a sweep (`TrainConfig.sweep_leaf`) run i's agent gets its own value of the leaf."""
+    """`init(keys)` of every run: in a sweep (`TrainConfig.sweep_leaf`) run i gets its own value of the leaf (its
+    agent's, or its env states' EAP)."""
     values, leaf = trainer.config.run_sweep_values, trainer.config.sweep_leaf
     if values is None:
         return jax.vmap(trainer.init)
 
     def init_with_value(key: jax.Array, value: jax.Array) -> Any:
         state = trainer.init(key)
+        if leaf == "eap":  # `eaps`: the EAP is a traced value of the run's env states
+            return state.replace(env_state=with_eap(state.env_state, value))
         return state.replace(agent=state.agent.replace(**{leaf: value}))
 
     per_run = jnp.asarray(values, jnp.float32)  # (num_runs,)
