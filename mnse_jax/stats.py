@@ -1,29 +1,29 @@
-"""rliable-style aggregate statistics of final returns over seeds (and optionally tasks).
+"""Aggregate statistics of final returns over seeds (and optionally tasks), through `rliable` (Agarwal et al., "Deep
+RL at the Edge of the Statistical Precipice", NeurIPS 2021).
 
-Follows Agarwal et al., "Deep RL at the Edge of the Statistical Precipice" (NeurIPS 2021) and its `rliable`
-library:
-- `iqm` is `scipy.stats.trim_mean(x, 0.25, axis=None)` exactly as `rliable.metrics.aggregate_iqm`: it drops
-  floor(n/4) values from each end and averages the rest (for n not divisible by 4 this is not the fractionally
-  weighted interquartile mean; we match rliable so numbers are comparable with published ones).
-- `bootstrap_ci` is rliable's stratified percentile bootstrap: for a score matrix of shape (n_runs, n_tasks)
-  the runs of each task are resampled with replacement independently (strata = tasks); a 1-D input is one
-  task.
+- `iqm`: `rliable.metrics.aggregate_iqm` (scipy's 25 % trimmed mean of the flattened scores: it drops floor(n/4)
+  values from each end, so for n not divisible by 4 it is not the fractionally weighted interquartile mean).
+- `bootstrap_ci`: rliable's stratified percentile bootstrap (`rliable.library.StratifiedBootstrap`): for a score
+  matrix of shape (n_runs, n_tasks) the runs of each task are resampled with replacement independently (strata =
+  tasks); a 1-D input is one task.
+- `aggregates`: IQM and mean with 95 % stratified bootstrap intervals per algorithm (`get_interval_estimates`).
+- `improvement`: the probability of improvement P(X > Y) of one algorithm over another, with its interval.
 
-Why not `rliable` itself: `pip install rliable` (1.2.0) pulls arch, statsmodels, pandas, seaborn, formulaic,
-patsy, narwhals and wrapt (~490 MB) and then fails to import on this stack (arch 7.2 is incompatible with
-pandas 3: `deprecate_kwarg() missing 1 required positional argument`). The algorithm is ~30 lines of numpy, so
-it lives here.
+rliable 1.2.0's `StratifiedBootstrap` draws its indices from NumPy's global generator and ignores its
+`random_state`, so every function here seeds that generator with its `seed` for the call and restores its state
+afterwards (`_seeded`): same seed, same interval. rliable 1.2.0 pins `arch<8`, and arch 7.x fails to import with pandas 3, hence the `pandas<3` pin beside it in
+the `experiments` and `test` extras. rliable is imported when a statistic is first computed, not with this module.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import contextlib
+from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
 import numpy as np
-from scipy import stats as sp_stats
 
-__all__ = ["bootstrap_ci", "iqm", "summarize"]
+__all__ = ["aggregates", "bootstrap_ci", "improvement", "iqm", "summarize"]
 
 
 def _as_scores(x: Any) -> np.ndarray:
@@ -38,24 +38,28 @@ def _as_scores(x: Any) -> np.ndarray:
     return arr
 
 
-def iqm(x: Any) -> float:
-    """Interquartile mean of all scores (rliable's definition: 25% trimmed mean over the flattened array)."""
+def _matrix(x: Any) -> np.ndarray:
     arr = _as_scores(x)
-    return float(sp_stats.trim_mean(arr, proportiontocut=0.25, axis=None))
+    return arr[:, None] if arr.ndim == 1 else arr
 
 
-def _iqm_axis1(samples: np.ndarray) -> np.ndarray:
-    """Batched IQM over axis 1 of (R, N)."""
-    return sp_stats.trim_mean(samples, proportiontocut=0.25, axis=1)
+@contextlib.contextmanager
+def _seeded(seed: int) -> Iterator[np.random.RandomState]:
+    """NumPy's global generator seeded with `seed` (rliable's stratified bootstrap draws from it), then restored;
+    yields a RandomState of `seed` for rliable's `random_state` arguments."""
+    saved = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        yield np.random.RandomState(seed)
+    finally:
+        np.random.set_state(saved)
 
 
-# Statistics that aggregate the flattened score matrix; for these the (R, n_runs, n_tasks) resamples are
-# reduced in one vectorised call instead of R Python calls.
-_FLAT_BATCHED: dict[Callable[..., Any], Callable[[np.ndarray], np.ndarray]] = {
-    np.mean: lambda s: np.mean(s, axis=1),
-    np.median: lambda s: np.median(s, axis=1),
-    iqm: _iqm_axis1,
-}
+def iqm(x: Any) -> float:
+    """Interquartile mean of all scores (rliable's `aggregate_iqm` of the flattened array)."""
+    from rliable import metrics
+
+    return float(metrics.aggregate_iqm(_as_scores(x)))
 
 
 def bootstrap_ci(
@@ -65,12 +69,13 @@ def bootstrap_ci(
     confidence: float = 0.95,
     seed: int = 0,
 ) -> tuple[float, float]:
-    """Stratified percentile bootstrap confidence interval (low, high) of `statistic(x)`.
+    """Stratified percentile bootstrap confidence interval (low, high) of `statistic(x)` (rliable's bootstrap).
 
     x: scores of shape (n_runs,) or (n_runs, n_tasks); runs are resampled with replacement within each task.
-    statistic: maps an array shaped like x to a scalar (np.mean, np.median and `iqm` are vectorised).
-    A single run gives the degenerate interval (s, s).
+    statistic: maps an array shaped like x to a scalar. A single run gives the degenerate interval (s, s).
     """
+    from rliable import library
+
     arr = _as_scores(x)
     if not isinstance(n_resamples, (int, np.integer)) or n_resamples < 1:
         raise ValueError(f"n_resamples must be a positive int, got {n_resamples!r}")
@@ -78,20 +83,57 @@ def bootstrap_ci(
         raise ValueError(f"confidence must be in (0, 1), got {confidence!r}")
     if not callable(statistic):
         raise ValueError(f"statistic must be callable, got {statistic!r}")
-    mat = arr[:, None] if arr.ndim == 1 else arr  # (n_runs, n_tasks)
-    n_runs, n_tasks = mat.shape
-    rng = np.random.default_rng(seed)
-    idx = rng.integers(0, n_runs, size=(n_resamples, n_runs, n_tasks))  # (R, n_runs, n_tasks)
-    samples = np.take_along_axis(mat[None], idx, axis=1)  # (R, n_runs, n_tasks)
-    batched = _FLAT_BATCHED.get(statistic)
-    if batched is not None:
-        boot = np.asarray(batched(samples.reshape(n_resamples, -1)), dtype=np.float64)  # (R,)
-    else:
-        shaped = samples[:, :, 0] if arr.ndim == 1 else samples
-        boot = np.array([float(statistic(s)) for s in shaped])  # (R,)
-    alpha = 100.0 * (1.0 - confidence) / 2.0
-    low, high = np.percentile(boot, [alpha, 100.0 - alpha])
-    return float(low), float(high)
+    flat = arr.ndim == 1
+    fn = (lambda m: statistic(m[:, 0])) if flat else statistic
+    with _seeded(seed) as state:
+        boot = library.StratifiedBootstrap(_matrix(arr), random_state=state)
+        low, high = boot.conf_int(
+            lambda m: np.atleast_1d(np.asarray(fn(m), np.float64)),
+            reps=n_resamples,
+            size=confidence,
+            method="percentile",
+        )
+    return float(np.ravel(low)[0]), float(np.ravel(high)[0])
+
+
+def aggregates(
+    scores: Mapping[str, Any], *, reps: int = 2000, confidence: float = 0.95, seed: int = 0
+) -> dict[str, dict[str, Any]]:
+    """Per algorithm: IQM and mean of its (n_runs,) or (n_runs, n_tasks) scores, each with its stratified bootstrap
+    interval (`rliable.library.get_interval_estimates`), and the number of runs."""
+    from rliable import library, metrics
+
+    mats = {name: _matrix(x) for name, x in scores.items()}
+    both = lambda m: np.array([metrics.aggregate_iqm(m), metrics.aggregate_mean(m)])
+    with _seeded(seed) as state:
+        point, interval = library.get_interval_estimates(
+            mats, both, reps=reps, confidence_interval_size=confidence, random_state=state
+        )
+    out: dict[str, dict[str, Any]] = {}
+    for name, mat in mats.items():
+        lo, hi = np.asarray(interval[name], dtype=np.float64)  # (2 statistics,) each
+        out[name] = {
+            "iqm": float(point[name][0]),
+            "iqm_ci": [float(lo[0]), float(hi[0])],
+            "mean": float(point[name][1]),
+            "mean_ci": [float(lo[1]), float(hi[1])],
+            "n": int(mat.shape[0]),
+        }
+    return out
+
+
+def improvement(x: Any, y: Any, *, reps: int = 2000, confidence: float = 0.95, seed: int = 0) -> dict[str, Any]:
+    """P(X > Y) (ties count half; averaged over tasks) of scores x over scores y, with its stratified bootstrap
+    interval (`rliable.metrics.probability_of_improvement` through `get_interval_estimates`)."""
+    from rliable import library, metrics
+
+    pair = {"x,y": (_matrix(x), _matrix(y))}
+    with _seeded(seed) as state:
+        point, interval = library.get_interval_estimates(
+            pair, metrics.probability_of_improvement, reps=reps, confidence_interval_size=confidence, random_state=state
+        )
+    lo, hi = np.ravel(np.asarray(interval["x,y"], dtype=np.float64))
+    return {"p": float(point["x,y"]), "ci": [float(lo), float(hi)]}
 
 
 def summarize(x: Any, *, n_resamples: int = 2000, confidence: float = 0.95, seed: int = 0) -> dict[str, float | int]:
@@ -101,7 +143,6 @@ def summarize(x: Any, *, n_resamples: int = 2000, confidence: float = 0.95, seed
     """
     arr = _as_scores(x)
     low, high = bootstrap_ci(arr, np.mean, n_resamples=n_resamples, confidence=confidence, seed=seed)
-    n = int(arr.shape[0])
     return {
         "mean": float(np.mean(arr)),
         "std": float(np.std(arr, ddof=1)) if arr.size > 1 else 0.0,
@@ -109,5 +150,5 @@ def summarize(x: Any, *, n_resamples: int = 2000, confidence: float = 0.95, seed
         "iqm": iqm(arr),
         "ci_low": low,
         "ci_high": high,
-        "n": n,
+        "n": int(arr.shape[0]),
     }

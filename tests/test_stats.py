@@ -1,11 +1,12 @@
-"""Aggregate statistics: IQM by hand, bootstrap CI coverage / width / stratification, summarize."""
+"""Aggregate statistics (through rliable): IQM by hand, bootstrap CI coverage / width / stratification, summarize,
+IQM / mean intervals and the probability of improvement against rliable and direct computations."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from mnse_jax.stats import bootstrap_ci, iqm, summarize
+from mnse_jax.stats import aggregates, bootstrap_ci, improvement, iqm, summarize
 
 
 def test_iqm_hand_computed() -> None:
@@ -41,15 +42,34 @@ def test_bootstrap_ci_width_matches_normal_theory() -> None:
     assert lo < lo90 < hi90 < hi
 
 
-@pytest.mark.parametrize("stat", ["mean", "median", "iqm"])
-def test_vectorised_path_equals_generic_loop(stat: str) -> None:
-    """The batched fast path for np.mean / np.median / iqm gives exactly what a plain callable gives."""
-    fast = {"mean": np.mean, "median": np.median, "iqm": iqm}[stat]
+def test_bootstrap_ci_is_rliables_interval() -> None:
+    """The IQM interval equals rliable's `get_interval_estimates` with NumPy's global generator seeded alike."""
+    from rliable import library, metrics
+
     x = np.random.default_rng(5).normal(size=(7, 3))
-    generic = lambda s: float(fast(np.asarray(s)))  # not in the fast-path table
-    assert bootstrap_ci(x, fast, n_resamples=300, seed=2) == pytest.approx(
-        bootstrap_ci(x, generic, n_resamples=300, seed=2), abs=1e-12
-    )
+    np.random.seed(2)  # rliable 1.2.0's stratified bootstrap draws from the global generator
+    _, want = library.get_interval_estimates({"a": x}, metrics.aggregate_iqm, reps=300)
+    assert bootstrap_ci(x, iqm, n_resamples=300, seed=2) == pytest.approx(np.ravel(want["a"]).tolist(), abs=1e-12)
+
+
+def test_aggregates_points_and_intervals() -> None:
+    x = np.random.default_rng(3).normal(size=(8,))
+    out = aggregates({"a": x, "b": x + 10.0}, reps=500)
+    assert out["a"]["iqm"] == pytest.approx(iqm(x)) and out["a"]["mean"] == pytest.approx(np.mean(x))
+    assert out["b"]["mean"] == pytest.approx(np.mean(x) + 10.0) and out["a"]["n"] == 8
+    for stat in ("iqm", "mean"):
+        lo, hi = out["a"][stat + "_ci"]
+        assert lo <= out["a"][stat] <= hi and hi > lo
+
+
+def test_improvement_equals_the_direct_count() -> None:
+    """P(X > Y) = (#{x_i > y_j} + #{x_i = y_j} / 2) / (n m), the Mann-Whitney statistic over all pairs."""
+    x, y = np.array([1.0, 3.0, 5.0, 7.0]), np.array([2.0, 3.0, 4.0])
+    direct = (np.sum(x[:, None] > y[None]) + 0.5 * np.sum(x[:, None] == y[None])) / (x.size * y.size)
+    out = improvement(x, y, reps=500)
+    assert out["p"] == pytest.approx(direct)
+    assert out["ci"][0] <= out["p"] <= out["ci"][1]
+    assert improvement(x + 100.0, y, reps=50)["p"] == 1.0
 
 
 def test_stratified_bootstrap_resamples_within_tasks() -> None:
