@@ -9,6 +9,7 @@ never leaves a half image.
 
 from __future__ import annotations
 
+import importlib.util
 import math
 import os
 from collections.abc import Mapping, Sequence
@@ -31,6 +32,11 @@ _BAND_TEXT = {
     "minmax": "mean, min-max over seeds",
     "none": "mean over seeds",
 }
+
+
+def _band(band: str) -> str:
+    """`band`, except "ci" without rliable (the `experiments` extra, which computes the interval): "minmax"."""
+    return "minmax" if band == "ci" and importlib.util.find_spec("rliable") is None else band
 
 
 def _records(source: RunSource) -> list[Mapping[str, Any]]:
@@ -61,6 +67,7 @@ def curve(
     """
     if band not in _BANDS:
         raise ValueError(f"band must be one of {_BANDS}, got {band!r}")
+    band = _band(band)
     rows: list[tuple[float, float, float, float]] = []
     max_seeds = 0
     for rec in records:
@@ -122,6 +129,7 @@ def plot_learning_curves(
         raise ValueError(f"runs must be a non-empty dict of name -> metrics path / records, got {runs!r}")
     if band not in _BANDS:
         raise ValueError(f"band must be one of {_BANDS}, got {band!r}")
+    band = _band(band)
     fig = Figure(figsize=(7.0, 4.5), layout="constrained")
     ax = fig.add_subplot()
     any_data = False

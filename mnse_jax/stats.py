@@ -11,8 +11,9 @@ RL at the Edge of the Statistical Precipice", NeurIPS 2021).
 
 rliable 1.2.0's `StratifiedBootstrap` draws its indices from NumPy's global generator and ignores its
 `random_state`, so every function here seeds that generator with its `seed` for the call and restores its state
-afterwards (`_seeded`): same seed, same interval. rliable 1.2.0 pins `arch<8`, and arch 7.x fails to import with pandas 3, hence the `pandas<3` pin beside it in
-the `experiments` and `test` extras. rliable is imported when a statistic is first computed, not with this module.
+afterwards (`_seeded`): same seed, same interval. rliable 1.2.0 pins `arch<8`, and arch 7.x fails to import
+with pandas 3, hence the `pandas<3` pin beside it in the `experiments` and `test` extras. rliable is imported
+when a statistic is first computed, not with this module.
 """
 
 from __future__ import annotations

@@ -182,4 +182,5 @@ def step_metrics(extras: dict[str, jax.Array], config: TrainConfig, eap: float |
     from mnse_jax.envs import DEFAULT_ACTUATOR, redundant_mask  # late: envs imports brax
 
     actuator = DEFAULT_ACTUATOR[config.env] if config.actuator == "default" else config.actuator
-    return {"inner_redundant_fraction": jnp.mean(redundant_mask(extras["e"], config.eap if eap is None else eap, actuator))}
+    eap = config.eap if eap is None else eap
+    return {"inner_redundant_fraction": jnp.mean(redundant_mask(extras["e"], eap, actuator))}
