@@ -10,26 +10,13 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from test_noveld_minred import SWEEP_TINY
 
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.envs import make
 
-TINY = [
-    "preset=smoke",
-    "env=pointmass",
-    "num_envs=8",
-    "hidden=[16]",
-    "total_steps=800",
-    "learning_starts=400",
-    "log_every=200",
-    "eval_every=200",
-    "episode_length=20",
-    "eval_episodes=2",
-    "nse_states=2",
-    "nse_samples=8",
-    "progress=false",
-    "compile_cache=null",
-]
+# The bonus sweep's tiny pointmass run, without its MinRed keys and its seed count.
+TINY = [a for a in SWEEP_TINY if not a.startswith(("minred.", "seeds="))]
 
 
 def test_eaps_config_grid_labels_and_validation():
