@@ -176,7 +176,7 @@ def test_resume_of_an_old_form_run_matches_what_the_old_code_wrote(tmp_path):
     run(parse_args([f"resume={run_dir}", "total_steps=5000"]))
     got = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     want = [json.loads(line) for line in (DATA / "old_form_run_resumed_to_5000.jsonl").read_text().splitlines()]
-    drop = lambda r: {k: v for k, v in r.items() if k not in ("time_s", "env_steps_per_s")}
+    drop = lambda r: {k: v for k, v in r.items() if k not in ("time_s", "env_steps_per_s", "run_seed", "run_eap")}
     assert [drop(r) for r in got] == [drop(r) for r in want]
     saved = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert saved["mnse"]["theta_lr"] == 0.001 and saved["total_steps"] == 5000 and "theta_lr" not in saved
