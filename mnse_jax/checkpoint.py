@@ -77,11 +77,12 @@ def _drop_empty(tree: Any) -> Any:
 
 
 def _refill_empty(template: Any, restored: Any) -> Any:
-    """Put the zero-size leaves of `template` back where `_drop_empty` left None, on the default device."""
+    """Put the zero-size leaves of `template` back where `_drop_empty` left None: where the template says, else on
+    the default device."""
     device = jax.devices()[0]
 
     def one(t: Any, r: Any) -> Any:
-        return jax.device_put(np.zeros(t.shape, t.dtype), device) if _is_empty(t) else r
+        return jax.device_put(np.zeros(t.shape, t.dtype), getattr(t, "sharding", None) or device) if _is_empty(t) else r
 
     return jax.tree.map(one, template, restored)
 

@@ -26,7 +26,9 @@ from mnse_jax.validation import BACKENDS
 
 CONFIG_FILE = "config.yaml"  # a run directory's saved configuration (written by the host loop)
 # What `run` takes on resume: keys that do not change what the run computes.
-RESUMABLE = frozenset({"resume", "total_steps", "progress", "compile_cache", "parallel_compile"})
+RESUMABLE = frozenset(
+    {"resume", "total_steps", "progress", "compile_cache", "parallel_compile", "devices", "distributed"}
+)
 
 
 def _type_name(tp: Any) -> str:

@@ -89,6 +89,12 @@ class TrainConfig:
         "XLA-compile the run's four programs concurrently in threads before the run starts (ant on a 16-core GPU "
         "host: 73 s -> 37 s to compile); null = on unless the backend is CPU, where XLA already uses the cores",
     )
+    devices: int | None = _f(
+        None,
+        "devices the runs are sharded over (docs/sharding.md): the first N local devices of each process; null = "
+        "all; 1 = one device, unsharded",
+    )
+    distributed: str = _f("off", "auto: join the cluster the environment describes (jax.distributed); off: one process")
     # --- learning (shared by the algorithms)
     batch_size: int = _f(256, "minibatch size of every gradient update")
     buffer_size: int = _f(1_000_000, "replay capacity per seed (capped at total_steps)")

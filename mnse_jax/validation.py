@@ -36,6 +36,9 @@ def validate(c: TrainConfig) -> None:
     allowed("activation", c.activation, ACTIVATIONS)
     allowed("ctrl_cost_on", c.ctrl_cost_on, ("y", "u"))
     allowed("preset", c.preset, tuple(PRESETS))
+    allowed("distributed", c.distributed, ("auto", "off"))
+    if c.devices is not None and (isinstance(c.devices, bool) or not isinstance(c.devices, int) or c.devices < 1):
+        raise ConfigError(f"devices={c.devices!r} is invalid; allowed: null (all local devices) or an integer >= 1")
     if not 0.0 < c.eap <= 1.0:
         raise ConfigError(f"eap={c.eap!r} is out of range; allowed: 0 < eap <= 1")
     for name in ("episode_length", "seeds", "num_envs", "total_steps", "log_every", "eval_every", "eval_episodes"):

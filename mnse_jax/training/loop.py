@@ -24,11 +24,12 @@ from mnse_jax.cli import CONFIG_FILE, load_saved_config, save_config
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.interrupt import GracefulInterrupt
 from mnse_jax.metrics import MetricsWriter, drop_records_after, read_metrics
-from mnse_jax.training import guard, make_trainer
+from mnse_jax.training import distributed, guard, make_trainer
 from mnse_jax.training.base import LoopState, Trainer
 from mnse_jax.training.failures import run_errors, start_errors
 from mnse_jax.training.lock import RunLock
-from mnse_jax.training.programs import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
+from mnse_jax.training.programs import compile_ahead, parallel_compile_on
+from mnse_jax.training.sharding import Layout
 
 METRICS_FILE = "metrics.jsonl"
 CURVE_FILE = "learning_curve.png"
@@ -37,7 +38,7 @@ CURVE_FILE = "learning_curve.png"
 @dataclass(frozen=True)
 class RunResult:
     run_dir: Path
-    state: LoopState  # the trainer's state, leading seed axis on every leaf
+    state: LoopState  # the trainer's state, leading seed axis on every leaf (the real runs: docs/sharding.md)
     chunks_done: int
     interrupted: bool
     stop_signal: int | None = None  # the signal that interrupted the run (SIGINT, SIGTERM), if it was
@@ -62,6 +63,8 @@ def resumed_config(saved: TrainConfig, given: TrainConfig, resume_dir: Path) -> 
         progress=given.progress,
         compile_cache=given.compile_cache,
         parallel_compile=given.parallel_compile,
+        devices=given.devices,
+        distributed=given.distributed,
         resume=str(resume_dir),
         buffer_size=saved.buffer_capacity,
     )
@@ -133,6 +136,8 @@ def run(
     `max_chunks` stops after that many chunks of this call (the run stays resumable), for tests and time budgets.
     `config.compile_cache` is enabled before anything compiles (see `enable_compile_cache`).
     """
+    if distributed.initialize(config) and not (config.run_dir or config.resume or run_dir):
+        raise ConfigError("distributed runs need run_dir=DIR (one directory that every host sees)")
     enable_compile_cache(config.compile_cache)  # also on resume: the command line's value, as resumed_config keeps
     resume_dir = Path(config.resume) if config.resume else None
     if resume_dir is not None:
@@ -141,12 +146,14 @@ def run(
     run_dir = Path(run_dir or config.run_dir or default_run_dir(config))
     with start_errors(run_dir):
         run_dir.mkdir(parents=True, exist_ok=True)
-        lock = RunLock(run_dir)
-        lock.acquire()
+        lock = RunLock(run_dir) if distributed.is_primary() else None  # process 0 holds it for all
+        if lock is not None:
+            lock.acquire()
     try:
         return _run_locked(config, run_dir, resume_dir, max_chunks, trainer)
     finally:
-        lock.release()
+        if lock is not None:
+            lock.release()
 
 
 def _run_locked(
@@ -160,13 +167,19 @@ def _run_locked(
     with start_errors(run_dir):
         ckpt = Checkpointer(run_dir / "checkpoints")
     restoring = resume_dir is not None and ckpt.latest_step() is not None
-    fns = compile_trainer(trainer)
+    layout = Layout.of(config)
+    if restoring:
+        layout.check_resume(ckpt.metadata().get("layout"), resume_dir)
+    distributed.barrier("mnse_jax.run: checked")  # every process has read the run directory before process 0 writes
+    fns = layout.compile(trainer)
     if parallel_compile_on(config):
-        fns = compile_ahead(fns, seed_keys(config), skip=("init", "prefill") if restoring else ())
+        skip = ("init", "prefill") if restoring else ()
+        fns = compile_ahead(fns, layout.keys(config), skip=skip, spec=layout.spec)
     seeds = config.num_runs  # the leading axis of every leaf: seeds, times coefficients in a sweep
     start_chunk = 0
+    primary = distributed.is_primary()
     if restoring:
-        abstract = jax.eval_shape(jax.vmap(trainer.init), seed_keys(config))
+        abstract = layout.abstract_state(trainer, config)
         try:
             start_chunk, state = ckpt.restore_newest(abstract, report=lambda line: print(line, file=sys.stderr))
         except CheckpointMismatch as err:
@@ -175,14 +188,19 @@ def _run_locked(
             ) from err
         except ValueError as err:
             raise ConfigError(f"resume={str(resume_dir)!r}: {err}; allowed: a run directory with one") from err
-        drop_records_after(run_dir / METRICS_FILE, key="chunk", value=start_chunk)
+        if primary:
+            drop_records_after(run_dir / METRICS_FILE, key="chunk", value=start_chunk)
     else:  # a new run, or a resumed one that never reached its first checkpoint
-        drop_records_after(run_dir / METRICS_FILE, key="chunk", value=0)
-        state = fns.prefill(commit(fns.init(seed_keys(config))))
+        if primary:
+            drop_records_after(run_dir / METRICS_FILE, key="chunk", value=0)
+        state = fns.prefill(layout.commit(fns.init(layout.keys(config))))
     with start_errors(run_dir):
-        save_config(config.replace(resume=None), run_dir / CONFIG_FILE)  # only once the state is known to fit it
-        writer = MetricsWriter(run_dir / METRICS_FILE)
-    bar = _progress(config, config.env_steps_after(start_chunk))
+        if primary:
+            save_config(config.replace(resume=None), run_dir / CONFIG_FILE)  # only once the state is known to fit it
+            layout.write(run_dir)
+        writer = MetricsWriter(run_dir / METRICS_FILE) if primary else _NoWriter()
+    bar = _progress(config, config.env_steps_after(start_chunk)) if primary else None
+    saved_layout = {"layout": layout.record()}
     interrupted = False
     chunks_done = saved_chunk = start_chunk
     stop = GracefulInterrupt()
@@ -193,14 +211,14 @@ def _run_locked(
                 if max_chunks is not None and chunk - start_chunk >= max_chunks:
                     break
                 state, metrics = fns.chunk(state)
-                record = {"chunk": chunk + 1, **_host(metrics, seeds)}
+                record = {"chunk": chunk + 1, **_host(layout.host_metrics(metrics), seeds)}
                 now = time.perf_counter()
                 record["env_steps"] = config.env_steps_after(chunk + 1)
                 record["env_steps_per_s"] = config.chunk_env_steps * seeds / (now - last_time)
                 record["time_s"] = now - start_time
                 last = chunk + 1 == config.num_chunks
                 if (chunk + 1) % config.chunks_per_eval == 0 or last:
-                    record.update(_host(fns.evaluate(state), seeds))
+                    record.update(_host(layout.host_metrics(fns.evaluate(state)), seeds))
                 diverged = guard.mark(record, seeds)
                 writer.write(record)
                 guard.stop_if_diverged(diverged, record, run_dir, ckpt.latest_step())
@@ -208,28 +226,37 @@ def _run_locked(
                 if bar is not None:
                     bar.update(config.chunk_env_steps)
                     bar.set_postfix(sps=f"{record['env_steps_per_s']:.0f}", ret=_short(record))
-                interrupted = stop.requested
+                interrupted = distributed.any_process(stop.requested)  # every process stops at the same chunk
                 if (chunk + 1) % config.chunks_per_checkpoint == 0 or last or interrupted:
-                    ckpt.save(chunk + 1, state, metadata={"chunk": chunk + 1, "env_steps": record["env_steps"]})
+                    meta = {"chunk": chunk + 1, "env_steps": record["env_steps"], **saved_layout}
+                    ckpt.save(chunk + 1, state, metadata=meta)
                     saved_chunk = chunk + 1
                 if interrupted:
                     break
                 last_time = time.perf_counter()
             if chunks_done > saved_chunk:  # stopped early by max_chunks: keep the run resumable
-                ckpt.save(chunks_done, state, metadata={"chunk": chunks_done})
+                ckpt.save(chunks_done, state, metadata={"chunk": chunks_done, **saved_layout})
     finally:
         if bar is not None:
             bar.close()
         with contextlib.suppress(Exception):  # a failed save must not hide the error that ended the run
             ckpt.close()
-    _plot(run_dir)
+    if primary:
+        _plot(run_dir)
     return RunResult(
         run_dir=run_dir,
-        state=state,
+        state=layout.real_runs(state),
         chunks_done=chunks_done,
         interrupted=interrupted,
         stop_signal=stop.signal if interrupted else None,
     )
+
+
+class _NoWriter(contextlib.nullcontext):
+    """The metrics writer of a process other than 0: every process computes the rows, process 0 writes them."""
+
+    def write(self, record: dict[str, Any]) -> None:
+        pass
 
 
 def _short(record: dict[str, Any]) -> str:

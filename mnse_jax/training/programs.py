@@ -87,6 +87,7 @@ def compile_ahead(
     threads: int = 4,
     skip: Collection[str] = (),
     timings: dict[str, dict[str, float]] | None = None,
+    spec: Any = committed_spec,
 ) -> Compiled:
     """The four executables, each XLA-compiled in a thread pool as soon as this thread has lowered it.
 
@@ -106,6 +107,8 @@ def compile_ahead(
 
     `timings`, if given, receives per program the seconds since the call when its lowering started and ended and
     when its compile ended (`lower_start`, `lower_end`, `compiled`), to show the critical path.
+
+    `spec` gives the abstract state the next program is lowered for (`training.sharding.Layout.spec` when sharded).
     """
     start = time.perf_counter()
     clock = lambda: time.perf_counter() - start
@@ -125,7 +128,7 @@ def compile_ahead(
             if timings is not None:
                 timings[name] = {"lower_start": lower_start, "lower_end": clock()}
             programs[name] = jitted if name in skip else pool.submit(compile_timed, name, lowered)
-            return committed_spec(lowered.out_info[0] if name == "chunk" else lowered.out_info)  # chunk: (state, m)
+            return spec(lowered.out_info[0] if name == "chunk" else lowered.out_info)  # chunk: (state, m)
 
         state = submit("init", keys)
         submit("evaluate", state)

@@ -1,0 +1,100 @@
+"""Several processes (hosts) training one program: `jax.distributed` set up from the environment, process 0 writes.
+
+`distributed=auto` calls `jax.distributed.initialize` when the environment describes a cluster: the coordinator
+from `JAX_COORDINATOR_ADDRESS` with `JAX_NUM_PROCESSES` and `JAX_PROCESS_ID`, or what JAX detects itself (SLURM
+with more than one task, Open MPI's `mpirun`, Kubernetes jobs, Cloud TPU); without one the run stays a single
+process. `distributed=off` (the default) never initializes. It must happen before anything runs on a device, so
+`training.loop.run` calls `initialize` first thing.
+
+Every process runs the same host loop on the same (gathered) metrics, so every process takes the same decisions;
+only process 0 writes the run directory's files (config, metrics, layout, figure, lock), and orbax writes the
+checkpoints of all processes together (each its own shards). See docs/sharding.md.
+"""
+
+from __future__ import annotations
+
+import os
+from typing import Any
+
+import jax
+import numpy as np
+
+from mnse_jax.config import ConfigError, TrainConfig
+
+MODES = ("auto", "off")
+# Environment variables that say "this process is one of several" (besides JAX_COORDINATOR_ADDRESS).
+_TASKS = (("SLURM_JOB_ID", "SLURM_NTASKS"), ("OMPI_COMM_WORLD_SIZE", "OMPI_COMM_WORLD_SIZE"))
+
+
+def cluster_in_environment(environ: dict[str, str] | None = None) -> bool:
+    """Whether the environment describes several processes: a JAX coordinator, SLURM or Open MPI with > 1 task."""
+    env = os.environ if environ is None else environ
+    if env.get("JAX_COORDINATOR_ADDRESS"):
+        return True
+    return any(marker in env and env.get(count, "1").isdigit() and int(env[count]) > 1 for marker, count in _TASKS)
+
+
+def _int_env(name: str) -> int | None:
+    value = os.environ.get(name)
+    if value is None:
+        return None
+    if not value.strip().isdigit():
+        raise ConfigError(f"distributed=auto: {name}={value!r} is invalid; allowed: a non-negative integer")
+    return int(value)
+
+
+def initialize(config: TrainConfig) -> bool:
+    """Join the cluster the environment describes (`distributed=auto`); True if this is a multi-process run.
+
+    Raises ConfigError (one line) if JAX cannot initialize (missing values, devices already in use, ...).
+    """
+    if config.distributed == "off":
+        return jax.process_count() > 1 if jax.distributed.is_initialized() else False
+    if jax.distributed.is_initialized():  # e.g. a second run in one process, or the caller did it
+        return jax.process_count() > 1
+    if not cluster_in_environment():
+        return False
+    try:
+        jax.distributed.initialize(
+            coordinator_address=os.environ.get("JAX_COORDINATOR_ADDRESS"),
+            num_processes=_int_env("JAX_NUM_PROCESSES"),
+            process_id=_int_env("JAX_PROCESS_ID"),
+        )
+    except (RuntimeError, ValueError, TypeError) as err:
+        first = (str(err).strip().splitlines() or [type(err).__name__])[0][:300]
+        raise ConfigError(
+            f"distributed=auto: jax.distributed.initialize failed ({first}); allowed: set JAX_COORDINATOR_ADDRESS "
+            "(host:port of process 0), JAX_NUM_PROCESSES and JAX_PROCESS_ID, or launch under SLURM (srun)"
+        ) from err
+    return jax.process_count() > 1
+
+
+def is_primary() -> bool:
+    """Whether this process writes the run directory's files (process 0; always in a single-process run)."""
+    return jax.process_index() == 0
+
+
+def gather(tree: Any) -> Any:
+    """Every leaf of a run-sharded pytree as one numpy array of all runs, on every process."""
+    if jax.process_count() == 1:
+        return jax.tree.map(np.asarray, tree)
+    from jax.experimental import multihost_utils
+
+    return multihost_utils.process_allgather(tree, tiled=True)
+
+
+def any_process(flag: bool) -> bool:
+    """True on every process if `flag` is true on any (e.g. a Ctrl-C that reached one host only)."""
+    if jax.process_count() == 1:
+        return flag
+    from jax.experimental import multihost_utils
+
+    return bool(np.any(multihost_utils.process_allgather(np.asarray([flag]))))
+
+
+def barrier(name: str) -> None:
+    """Wait until every process gets here (no-op in a single-process run)."""
+    if jax.process_count() > 1:
+        from jax.experimental import multihost_utils
+
+        multihost_utils.sync_global_devices(name)
