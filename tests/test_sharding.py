@@ -3,8 +3,9 @@
 Bitwise equality holds for what does not depend on how many runs a device vmaps: `init`, `prefill`, the padding
 runs (copies of the last run) and a resumed sharded run. The chunk's floats do depend on it already on one device
 (on main, run 3 of `seeds=4` and `seed=3 seeds=1` differ in the last bits after one chunk: XLA's CPU kernels for a
-vmapped batch of 4 and of 1 sum in different orders), so sharded chunk metrics are compared with one-device ones to
-float32 rounding (rtol 1e-3 over two chunks: an evaluation return amplifies a last-bit difference); `devices=1` runs today's program unchanged.
+vmapped batch of 4 and of 1 sum in different orders),
+so sharded chunk metrics are compared with one-device ones to float32 rounding (rtol 1e-3 over two chunks: an
+evaluation return amplifies a last-bit difference); `devices=1` runs today's program unchanged.
 """
 
 from __future__ import annotations
@@ -114,3 +115,35 @@ def test_cluster_detection():
     assert cluster_in_environment({"JAX_COORDINATOR_ADDRESS": "h:1234"})
     assert cluster_in_environment({"SLURM_JOB_ID": "7", "SLURM_NTASKS": "2"})
     assert not cluster_in_environment({"SLURM_JOB_ID": "7", "SLURM_NTASKS": "1"})
+
+
+def test_two_processes_through_jax_distributed(sharded, tmp_path):
+    """Two processes of 2 fake CPU devices each (a localhost coordinator; gloo does the CPU's cross-process
+    collectives): one run over 4 devices, process 0 writing the rows, orbax writing both processes' shards."""
+    import socket
+
+    with socket.socket() as s:
+        s.bind(("localhost", 0))
+        port = s.getsockname()[1]
+    keys = "preset=smoke algo=sac env=pointmass num_envs=8 hidden=[32,32] total_steps=1200 learning_starts=400"
+    keys += " log_every=400 eval_every=800 checkpoint_every=400 progress=false seeds=3 distributed=auto"
+    procs = []
+    for i in range(2):
+        env = {**_env(), "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+        env.update(JAX_COORDINATOR_ADDRESS=f"localhost:{port}", JAX_NUM_PROCESSES="2", JAX_PROCESS_ID=str(i))
+        cmd = [sys.executable, "-m", "mnse_jax.train", *keys.split(), f"run_dir={tmp_path / 'run'}"]
+        procs.append(
+            subprocess.Popen(cmd, env=env, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        )
+    outs = [p.communicate(timeout=600) for p in procs]
+    assert [p.returncode for p in procs] == [0, 0], outs[0][1][-2000:] + outs[1][1][-2000:]
+    from mnse_jax.metrics import read_metrics
+
+    rows = [
+        {k: v for k, v in r.items() if k not in ("env_steps_per_s", "time_s")}
+        for r in read_metrics(tmp_path / "run/metrics.jsonl")
+    ]
+    _close(rows, sharded["one"], 3)
+    layout = json.loads((tmp_path / "run/layout.json").read_text())
+    assert (layout["processes"], layout["devices"], layout["padding"]) == (2, 4, 1)
+    assert sorted(p.name for p in (tmp_path / "run/checkpoints").iterdir()) == ["1", "2"]
