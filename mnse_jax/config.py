@@ -96,9 +96,7 @@ class TrainConfig:
         "host: 73 s -> 37 s to compile); null = on unless the backend is CPU, where XLA already uses the cores",
     )
     devices: int | None = _f(
-        None,
-        "devices the runs are sharded over (docs/sharding.md): the first N local devices of each process; null = "
-        "all; 1 = one device, unsharded",
+        None, "devices the runs are sharded over: the first N local ones per process; null = all (docs/sharding.md)"
     )
     distributed: str = _f("off", "auto: join the cluster the environment describes (jax.distributed); off: one process")
     # --- learning (shared by the algorithms)
@@ -177,9 +175,8 @@ class TrainConfig:
     @property
     def run_sweep_values(self) -> tuple[float, ...] | None:
         """The sweep value of each run (value-major); None outside a sweep."""
-        if self.sweep_values is None:
-            return None
-        return tuple(v for v in self.sweep_values for _ in range(self.seeds))
+        values = self.sweep_values
+        return None if values is None else tuple(v for v in values for _ in range(self.seeds))
 
     @property
     def run_labels(self) -> dict[str, Any]:
