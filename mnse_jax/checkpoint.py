@@ -243,6 +243,18 @@ class Checkpointer:
         step = self._resolve_step(step)
         return dict(self._mgr.metadata(step).custom_metadata or {})
 
+    def newest_metadata(self) -> dict[str, Any]:
+        """The `metadata` dict of the newest checkpoint whose metadata reads ({} if none does).
+
+        A damaged checkpoint is skipped here; `restore_newest` reports it and moves it aside.
+        """
+        for step in reversed(self.all_steps()):
+            try:
+                return self.metadata(step)
+            except Exception:  # orbax raises anything from JSON to tensorstore errors for a damaged step
+                continue
+        return {}
+
     # ------------------------------------------------------------------------------------------- lifecycle
     def close(self) -> None:
         """Finish any in-flight save and release orbax resources (idempotent)."""

@@ -169,7 +169,7 @@ def _run_locked(
     restoring = resume_dir is not None and ckpt.latest_step() is not None
     layout = Layout.of(config)
     if restoring:
-        layout.check_resume(ckpt.metadata().get("layout"), resume_dir)
+        layout.check_resume(ckpt.newest_metadata().get("layout"), resume_dir)
     distributed.barrier("mnse_jax.run: checked")  # every process has read the run directory before process 0 writes
     fns = layout.compile(trainer)
     if parallel_compile_on(config):
