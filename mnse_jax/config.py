@@ -71,10 +71,7 @@ class TrainConfig:
     )
     # --- run
     algo: str = _f("mnse", "algorithm: mnse, sac, td3, noveld, minred, ppo")
-    preset: str = _f(
-        "fast",
-        "hyper-parameter preset applied before the other keys: fast, paper, smoke, td3_paper, ppo_paper, ppo_mjx",
-    )
+    preset: str = _f("fast", "hyper-parameter preset applied before the other keys: " + ", ".join(PRESETS))
     seed: int = _f(0, "random seed of the first run; run i of `seeds` uses seed + i")
     seeds: int = _f(1, "independent seeds trained together in one program (vmapped)")
     num_envs: int = _f(128, "environments stepped in parallel per seed")
@@ -111,6 +108,7 @@ class TrainConfig:
     critic_lr: float = _f(3e-4, "critic learning rate (Adam)")
     hidden: tuple[int, ...] = _f((256, 256), "hidden layer widths of actor and critics")
     activation: str = _f("relu", "hidden activation: relu, tanh, silu, elu")
+    critic_layer_norm: bool = _f(False, "LayerNorm before each hidden activation of the critics (SAC family, TD3)")
     normalize_obs: bool = _f(True, "normalize observations with running mean and variance")
     reward_scale: float = _f(1.0, "multiplier on rewards in the critic target")
     # --- diagnostics

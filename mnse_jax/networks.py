@@ -28,12 +28,14 @@ class MLP(nn.Module):
     out: int
     activation: str = "relu"
     kernel_init: Callable = nn.initializers.lecun_uniform()
+    layer_norm: bool = False  # LayerNorm between each hidden Dense and its activation
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
         act = ACTIVATIONS[self.activation]
         for width in self.hidden:
-            x = act(nn.Dense(width, kernel_init=self.kernel_init)(x))
+            x = nn.Dense(width, kernel_init=self.kernel_init)(x)
+            x = act(nn.LayerNorm()(x) if self.layer_norm else x)
         return nn.Dense(self.out, kernel_init=self.kernel_init)(x)
 
 
@@ -57,6 +59,7 @@ class TwinQ(nn.Module):
     hidden: Sequence[int] = (256, 256)
     activation: str = "relu"
     n_critics: int = 2
+    layer_norm: bool = False  # `config.critic_layer_norm`
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
@@ -69,7 +72,7 @@ class TwinQ(nn.Module):
             axis_size=self.n_critics,
         )
         x = jnp.concatenate([obs, action], axis=-1)
-        return critics(self.hidden, 1, self.activation)(x)[..., 0]  # (n_critics, ...)
+        return critics(self.hidden, 1, self.activation, layer_norm=self.layer_norm)(x)[..., 0]  # (n_critics, ...)
 
 
 def init_actor_critic(

@@ -125,6 +125,23 @@ PRESETS: dict[str, dict[str, Any]] = {
             "normalize_reward": True,
         },
     },
+    # High-throughput SAC/MNSE on MJX (FastSAC / FastTD3 regime, issue 15): many envs, large batches, a few updates
+    # per vector step (4 x 8192 per 1024 env steps), gamma 0.97, a small initial temperature and LayerNorm in the
+    # critics. Each choice is an ablation of `python -m benchmarks.time_to_return --plan`; none is measured yet.
+    "throughput": {
+        "num_envs": 1024,
+        "batch_size": 8192,
+        "updates_per_step": 4 / 1024,  # 4 updates per vector step of 1024 envs (set it with num_envs)
+        "learning_starts": 32_768,
+        "buffer_size": 1_000_000,
+        "gamma": 0.97,
+        "critic_layer_norm": True,
+        "total_steps": 20_000_000,
+        "log_every": 102_400,
+        "eval_every": 1_024_000,
+        "checkpoint_every": 2_048_000,
+        "sac": {"init_alpha": 0.001},
+    },
 }
 
 FITS: dict[str, tuple[str, ...]] = {
@@ -132,6 +149,7 @@ FITS: dict[str, tuple[str, ...]] = {
     "td3_paper": ("td3",),
     "ppo_paper": ("ppo",),
     "ppo_mjx": ("ppo",),
+    "throughput": ("sac", "mnse"),  # SAC and SAC + map + inverse dynamics; the others are not tuned for it
 }
 """Preset -> the algorithms it fits (a preset not listed fits every algorithm)."""
 

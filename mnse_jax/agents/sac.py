@@ -54,7 +54,7 @@ class SACParts:
 def make_sac_parts(config: TrainConfig, obs_size: int, act_size: int, *, soft_target: bool = True) -> SACParts:
     """Build SAC's networks, optimizers and update step for the given sizes (`soft_target`: losses/sac.py)."""
     policy_net = GaussianPolicy(act_size, tuple(config.hidden), config.activation)
-    q_net = TwinQ(tuple(config.hidden), config.activation)
+    q_net = TwinQ(tuple(config.hidden), config.activation, layer_norm=config.critic_layer_norm)
     policy_tx = optax.adam(config.actor_lr)
     q_tx = optax.adam(config.critic_lr)
     alpha_tx = optax.adam(config.sac.alpha_lr)

@@ -57,7 +57,7 @@ def exploration_action(action: jax.Array, key: jax.Array, noise: float) -> jax.A
 def make_td3(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
     """TD3 as an `Agent`; `config.actor_lr` / `critic_lr` / `tau` / `gamma` are shared with SAC's fields."""
     policy_net = DeterministicPolicy(act_size, tuple(config.hidden), config.activation)
-    q_net = TwinQ(tuple(config.hidden), config.activation)
+    q_net = TwinQ(tuple(config.hidden), config.activation, layer_norm=config.critic_layer_norm)
     policy_tx, q_tx = optax.adam(config.actor_lr), optax.adam(config.critic_lr)
     losses = make_td3_losses(
         policy_net.apply,
