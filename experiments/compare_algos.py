@@ -34,6 +34,17 @@ def header() -> dict:
     return {"provenance": provenance(), "runs": {}}
 
 
+def interval_summary(returns: list[float]) -> dict | None:
+    """Mean, IQM and 95 % intervals over seeds; None for one seed, or where rliable is not installed (a bare GPU
+    host: the curves in the JSON are enough to compute it later on a machine with the `experiments` extra)."""
+    if len(returns) < 2:
+        return None
+    try:
+        return summarize(returns)
+    except ImportError:
+        return None
+
+
 def train_and_summarize(args: list[str], run_dir: Path) -> dict:
     """Train the `key=value` configuration into a fresh `run_dir`; final evaluation and throughput."""
     config = parse_args(["progress=false", *args])
@@ -53,7 +64,7 @@ def train_and_summarize(args: list[str], run_dir: Path) -> dict:
         "aggregate_env_steps_per_s_median": float(np.median(sps)) if sps else None,
         "env_steps_per_seed": records[-1]["env_steps"],
         "final_eval_return": returns,
-        "final_eval_return_summary": summarize(returns) if len(returns) > 1 else None,
+        "final_eval_return_summary": interval_summary(returns),
         "final_next_state_entropy": final["eval/next_state_entropy"],
         "final_redundant_fraction": final["eval/redundant_fraction"],
         "curves": curve,
