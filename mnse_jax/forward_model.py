@@ -14,8 +14,6 @@ import flax.linen as nn
 import jax
 import jax.numpy as jnp
 
-from mnse_jax.inverse_dynamics import masked_mean
-
 
 class ForwardModel(nn.Module):
     """MLP (s, a) -> predicted next observation s + delta(s, a). (..., obs_dim)."""
@@ -43,9 +41,8 @@ def model_loss(
     obs: jax.Array,
     action: jax.Array,
     next_obs: jax.Array,
-    mask: jax.Array | None = None,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
-    """Masked mean over the batch of the squared error summed over observation dimensions; (loss, metrics)."""
+    """Mean over the batch of the squared error summed over observation dimensions; (loss, metrics)."""
     err = jnp.sum((apply_fn(params, obs, action) - next_obs) ** 2, axis=-1)  # (B,)
-    loss = masked_mean(err, mask)
+    loss = jnp.mean(err)
     return loss, {"model_mse": loss}

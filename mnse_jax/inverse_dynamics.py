@@ -39,16 +39,13 @@ def bin_index(e: jax.Array, n_bins: int) -> jax.Array:
     return jnp.sum(e[..., None] >= edges[1:-1], axis=-1).astype(jnp.int32)
 
 
-def masked_mean(x: jax.Array, mask: jax.Array | None) -> jax.Array:
-    """Weighted mean sum(m x) / sum(m) over the batch (rows with m = 0 ignored, even NaN); 0 if all m = 0."""
-    if mask is None:
-        return jnp.mean(x)
-    mask = jnp.asarray(mask, x.dtype)
-    if mask.shape != x.shape:
-        raise ValueError(f"mask must have shape {x.shape}, got {mask.shape}")
-    total = jnp.sum(mask)
-    wx = jnp.where(mask != 0, mask * x, 0.0)  # masked rows may hold NaN / inf (e.g. reset garbage)
-    return jnp.where(total > 0, jnp.sum(wx) / jnp.where(total > 0, total, 1.0), 0.0)
+def weighted_mean(x: jax.Array, weights: jax.Array) -> jax.Array:
+    """Weighted mean sum(w x) / sum(w) over the batch; 0 if all w = 0."""
+    weights = jnp.asarray(weights, x.dtype)
+    if weights.shape != x.shape:
+        raise ValueError(f"weights must have shape {x.shape}, got {weights.shape}")
+    total = jnp.sum(weights)
+    return jnp.where(total > 0, jnp.sum(weights * x) / jnp.where(total > 0, total, 1.0), 0.0)
 
 
 def _check_logits(logits: jax.Array, e: jax.Array) -> None:
@@ -71,19 +68,16 @@ def log_prob(logits: jax.Array, e: jax.Array) -> jax.Array:
     return jnp.sum(log_prob_per_dim(logits, e), axis=-1)
 
 
-def nll_loss(logits: jax.Array, e: jax.Array, mask: jax.Array | None = None) -> jax.Array:
-    """Eq. 11: masked mean of -log p_inv(e | s, s') over the batch. logits (B, act_dim, M), e (B, act_dim).
-
-    ``mask`` (B,) (bool or float weights) drops transitions whose next obs is an auto-reset obs.
-    """
-    return -masked_mean(log_prob(logits, e), mask)
+def nll_loss(logits: jax.Array, e: jax.Array) -> jax.Array:
+    """Eq. 11: mean of -log p_inv(e | s, s') over the batch. logits (B, act_dim, M), e (B, act_dim)."""
+    return -jnp.mean(log_prob(logits, e))
 
 
-def accuracy(logits: jax.Array, e: jax.Array, mask: jax.Array | None = None) -> jax.Array:
-    """Masked share of (row, dimension) pairs whose most likely bin is e's bin. Scalar in [0, 1]."""
+def accuracy(logits: jax.Array, e: jax.Array) -> jax.Array:
+    """Share of (row, dimension) pairs whose most likely bin is e's bin. Scalar in [0, 1]."""
     _check_logits(logits, e)
     hit = (jnp.argmax(logits, axis=-1) == bin_index(e, logits.shape[-1])).astype(jnp.float32)
-    return masked_mean(jnp.mean(hit, axis=-1), mask)
+    return jnp.mean(hit)
 
 
 class InverseDynamics(nn.Module):

@@ -58,25 +58,17 @@ def test_log_prob_nonpositive_and_normalised() -> None:
 
 
 @pytest.mark.parametrize("jit", [False, True])
-def test_mask_excludes_rows(jit: bool) -> None:
+def test_nll_and_accuracy_against_hand_computed_values(jit: bool) -> None:
     nll = jax.jit(inv.nll_loss) if jit else inv.nll_loss
     acc = jax.jit(inv.accuracy) if jit else inv.accuracy
     logits = jnp.array([[[2.0, 0.0]], [[0.0, 2.0]], [[0.0, 0.0]], [[9.0, -9.0]]])  # (4, 1, 2)
     e = jnp.array([[-0.5], [-0.5], [0.5], [0.5]])  # bins 0, 0, 1, 1
-    lp = np.array([-math.log(1 + math.exp(-2)), -math.log(1 + math.exp(2)), -math.log(2.0)])
-    mask = jnp.array([True, True, True, False])
-    np.testing.assert_allclose(nll(logits, e, mask), -lp.mean(), rtol=1e-6)
-    np.testing.assert_allclose(
-        nll(logits, e, None), -np.append(lp, -18.0 - math.log1p(math.exp(-18))).mean(), rtol=1e-5
+    lp = np.array(
+        [-math.log(1 + math.exp(-2)), -math.log(1 + math.exp(2)), -math.log(2.0), -18.0 - math.log1p(math.exp(-18))]
     )
-    # Garbage in masked rows does not matter; float weights act as weights; all-zero mask gives 0.
-    np.testing.assert_allclose(nll(logits.at[3].set(jnp.nan), e, mask), -lp.mean(), rtol=1e-6)
-    w = jnp.array([1.0, 3.0, 0.0, 0.0])
-    np.testing.assert_allclose(nll(logits, e, w), -(lp[0] + 3 * lp[1]) / 4, rtol=1e-6)
-    assert float(nll(logits, e, jnp.zeros(4))) == 0.0
+    np.testing.assert_allclose(nll(logits, e), -lp.mean(), rtol=1e-5)
     # argmax hits: row0 yes (bin 0), row1 no, row2 tie -> argmax 0 != 1 no, row3 no.
-    np.testing.assert_allclose(acc(logits, e, mask), 1.0 / 3.0, rtol=1e-6)
-    np.testing.assert_allclose(acc(logits, e, jnp.array([True, False, False, False])), 1.0)
+    np.testing.assert_allclose(acc(logits, e), 1.0 / 4.0, rtol=1e-6)
 
 
 def test_inverse_dynamics_loss_metrics() -> None:
@@ -84,10 +76,9 @@ def test_inverse_dynamics_loss_metrics() -> None:
     obs = jnp.ones((6, 3))
     params = model.init(jax.random.PRNGKey(0), obs, obs)
     e = jnp.linspace(-1, 1, 12).reshape(6, 2)
-    mask = jnp.array([1, 1, 0, 1, 0, 1], bool)
-    loss, m = inverse_dynamics_loss(params, model.apply, obs, obs * 2, e, mask)
+    loss, m = inverse_dynamics_loss(params, model.apply, obs, obs * 2, e)
     logits = model.apply(params, obs, obs * 2)
-    np.testing.assert_allclose(loss, inv.nll_loss(logits, e, mask), rtol=1e-6)
+    np.testing.assert_allclose(loss, inv.nll_loss(logits, e), rtol=1e-6)
     np.testing.assert_allclose(m["gap_term"], -loss, rtol=1e-6)
     assert logits.shape == (6, 2, 5)
     with pytest.raises(ValueError, match="next_obs"):
@@ -123,9 +114,7 @@ def test_mle_recovers_known_conditional() -> None:
         def step(carry, key):
             p, s = carry
             obs, next_obs, e = _synthetic(key, w, 256)
-            (loss, _), g = jax.value_and_grad(inverse_dynamics_loss, has_aux=True)(
-                p, model.apply, obs, next_obs, e, None
-            )
+            (loss, _), g = jax.value_and_grad(inverse_dynamics_loss, has_aux=True)(p, model.apply, obs, next_obs, e)
             up, s = opt.update(g, s, p)
             return (optax.apply_updates(p, up), s), loss
 

@@ -232,23 +232,19 @@ def test_action_model_recovers_known_conditional():
 
 
 @pytest.mark.parametrize("jit", [False, True])
-def test_action_model_loss_mask_and_importance_weights(jit):
-    """Masked rows (NaN garbage, e.g. auto-reset next obs) change neither loss nor gradient; weights weigh."""
+def test_action_model_loss_importance_weights(jit):
+    """Without weights the plain mean of -log q; with weights their self-normalized weighted mean."""
     model = ActionModel(2, (8,))
     batch = random_batch(n=6)
     params = model.init(jax.random.PRNGKey(0), batch.obs[:1], batch.obs[:1])
-    mask = jnp.asarray([1, 1, 0, 1, 0, 1], bool)
-    garbage = batch.next_obs.at[2].set(jnp.nan).at[4].set(jnp.inf)
-    grad = jax.value_and_grad(lambda p, *a, **k: bonus.action_model_loss(p, model.apply, *a, **k)[0])
-    loss, g = maybe_jit(lambda p, x: grad(p, batch.obs, x, batch.action, mask=mask), jit)(params, garbage)
-    keep = np.asarray(mask)
-    sub_loss, sub_g = grad(params, batch.obs[keep], batch.next_obs[keep], batch.action[keep])
-    assert float(loss) == pytest.approx(float(sub_loss), rel=1e-6)
-    tree_close(g, sub_g, rtol=1e-5, atol=1e-7)
+    loss_fn = maybe_jit(
+        lambda p, w: bonus.action_model_loss(p, model.apply, batch.obs, batch.next_obs, batch.action, w)[0], jit
+    )
+    log_q = bonus.action_model_log_prob(model.apply, params, batch.obs, batch.next_obs, batch.action)
+    assert float(loss_fn(params, None)) == pytest.approx(-float(jnp.mean(log_q)), rel=1e-6)
     # Weights: the self-normalized weighted mean of -log q.
     w = jnp.asarray([1.0, 2.0, 0.5, 0.0, 3.0, 1.0])
-    wl, _ = bonus.action_model_loss(params, model.apply, batch.obs, batch.next_obs, batch.action, weights=w)
-    log_q = bonus.action_model_log_prob(model.apply, params, batch.obs, batch.next_obs, batch.action)
+    wl = loss_fn(params, w)
     assert float(wl) == pytest.approx(-float(jnp.sum(w * log_q) / jnp.sum(w)), rel=1e-6)
     iw = bonus.importance_weights(jnp.asarray([0.0, 5.0, -20.0, 1.0]), jnp.asarray([0.0, 0.0, 0.0, 1.5]))
     np.testing.assert_allclose(iw, [1.0, 10.0, 1e-4, np.exp(-0.5)], rtol=1e-6)

@@ -74,7 +74,7 @@ def make_minred(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
     model_tx = optax.adam(config.minred.lr)
 
     def model_loss(params, obs, next_obs, action, weights):
-        return action_model_loss(params, model.apply, obs, next_obs, action, mask=None, weights=weights)
+        return action_model_loss(params, model.apply, obs, next_obs, action, weights=weights)
 
     model_step = gradient_update(model_loss, model_tx)
 

@@ -18,7 +18,7 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from mnse_jax.inverse_dynamics import masked_mean
+from mnse_jax.inverse_dynamics import weighted_mean
 from mnse_jax.types import Metrics, PyTree
 
 ApplyFn = Callable[..., jax.Array]
@@ -44,11 +44,10 @@ def predictor_loss(
     predictor_apply: ApplyFn,
     target_embedding: jax.Array,
     obs: jax.Array,
-    mask: jax.Array | None = None,
 ) -> tuple[jax.Array, Metrics]:
-    """Distillation loss E ||phi_hat(s) - phi(s)||^2 (masked mean over the batch); the target is fixed."""
+    """Distillation loss E ||phi_hat(s) - phi(s)||^2 (mean over the batch); the target is fixed."""
     n = novelty(predictor_apply, predictor, target_embedding, obs)  # (B,)
-    return masked_mean(n**2, mask), {"novelty_mean": masked_mean(n, mask)}
+    return jnp.mean(n**2), {"novelty_mean": jnp.mean(n)}
 
 
 @struct.dataclass
@@ -96,20 +95,15 @@ def action_model_loss(
     obs: jax.Array,
     next_obs: jax.Array,
     action: jax.Array,
-    mask: jax.Array | None = None,
     weights: jax.Array | None = None,
 ) -> tuple[jax.Array, Metrics]:
-    """Weighted negative log-likelihood -sum(m w log q) / sum(m w) of the stored actions. (scalar, aux).
+    """Negative log-likelihood -sum(w log q) / sum(w) of the stored actions (the plain mean without `weights`).
 
-    `mask` (B,) drops transitions (e.g. ones ending in an auto-reset observation); their rows may hold any
-    garbage, NaN included: they are zeroed before the network sees them, so loss and gradient ignore them.
-    `weights` (B,) are importance weights (self-normalized by the weighted mean).
+    `weights` (B,) are importance weights (self-normalized by the weighted mean). (scalar, aux).
     """
-    keep = jnp.ones(action.shape[:1], bool) if mask is None else jnp.asarray(mask) != 0
-    clean = lambda x: jnp.where(keep[:, None], x, 0.0)
-    log_q = action_model_log_prob(model_apply, params, clean(obs), clean(next_obs), clean(action))
-    w = keep.astype(log_q.dtype) if weights is None else jnp.where(keep, weights, 0.0)
-    return -masked_mean(log_q, w), {"action_model_log_prob": masked_mean(log_q, keep)}
+    log_q = action_model_log_prob(model_apply, params, obs, next_obs, action)  # (B,)
+    loss = -jnp.mean(log_q) if weights is None else -weighted_mean(log_q, weights)
+    return loss, {"action_model_log_prob": jnp.mean(log_q)}
 
 
 def importance_weights(log_pi: jax.Array, log_behaviour: jax.Array) -> jax.Array:

@@ -12,18 +12,24 @@ from collections.abc import Callable
 from typing import Any
 
 import jax
+import jax.numpy as jnp
 
 from mnse_jax import action_map
-from mnse_jax.inverse_dynamics import accuracy, log_prob, masked_mean
+from mnse_jax.inverse_dynamics import accuracy, log_prob, weighted_mean
 
 ESTIMATORS = ("paper", "score")  # score-function estimators of theta_loss
 THETA_ESTIMATORS = ("model", "paper", "score")  # what the agent offers: model = pathwise through a learned g
 BASELINES = ("none", "mean")
 
 
-def gap_term(log_pinv: jax.Array, mask: jax.Array | None = None) -> jax.Array:
-    """Diagnostic: masked mean of log p_inv(e|s,s') over the batch (<= 0; 0 means no redundancy)."""
-    return masked_mean(log_pinv, mask)
+def _mean(x: jax.Array, weights: jax.Array | None) -> jax.Array:
+    """The batch mean of x, weighted by `weights` where given."""
+    return jnp.mean(x) if weights is None else weighted_mean(x, weights)
+
+
+def gap_term(log_pinv: jax.Array) -> jax.Array:
+    """Diagnostic: mean of log p_inv(e|s,s') over the batch (<= 0; 0 means no redundancy)."""
+    return jnp.mean(log_pinv)
 
 
 def theta_score(
@@ -53,21 +59,21 @@ def theta_loss(
     theta: jax.Array,
     a: jax.Array,
     log_pinv_weight: jax.Array,
-    mask: jax.Array | None = None,
+    weights: jax.Array | None = None,
     estimator: str = "paper",
     baseline: str = "none",
     log_pi_inner_fn: Callable[[jax.Array], jax.Array] | None = None,
     slope_floor: float = 0.0,
 ) -> jax.Array:
-    """Score-function surrogate: -grad_theta of this = masked mean of score(a) * (log p_inv - b).
+    """Score-function surrogate: -grad_theta of this = batch mean of score(a) * (log p_inv - b).
 
     Args:
       theta: (act_dim, N) action-map parameters.
       a: (B, act_dim) env actions from the buffer; e_t = f^{-1}(a_t; theta) is recomputed inside.
       log_pinv_weight: (B,) log p_inv(e_t | s_t, s_t+1) (stop_gradient is applied here).
-      mask: (B,) bool / float weights; invalid transitions (auto-reset next obs) get 0.
+      weights: (B,) sample weights of the mean (quadrature weights for an exact expectation); None = plain mean.
       estimator: "paper" (Eq. 13, default) or "score" (full env-action score; needs log_pi_inner_fn).
-      baseline: "none", or "mean" (subtract the masked batch mean of the weight). Caution: neither score
+      baseline: "none", or "mean" (subtract the batch mean of the weight). Caution: neither score
         has zero mean for the piecewise-linear map, so "mean" changes the expectation (docs/mnse.md).
       slope_floor: the map's k_min (action_map).
     """
@@ -77,16 +83,16 @@ def theta_loss(
         raise ValueError(f"log_pinv_weight must have shape {a.shape[:-1]}, got {log_pinv_weight.shape}")
     w = jax.lax.stop_gradient(log_pinv_weight)  # (B,)
     if baseline == "mean":
-        w = w - masked_mean(w, mask)
+        w = w - _mean(w, weights)
     score = theta_score(theta, a, estimator, log_pi_inner_fn, slope_floor)  # (B,)
-    return -masked_mean(score * w, mask)
+    return -_mean(score * w, weights)
 
 
 def pathwise_theta_loss(
     theta: jax.Array,
     e: jax.Array,
     log_pinv_of_action_fn: Callable[[jax.Array], jax.Array],
-    mask: jax.Array | None = None,
+    weights: jax.Array | None = None,
     slope_floor: float = 0.0,
 ) -> jax.Array:
     """Reparameterised surrogate -mean log p_inv(e | s, s'(f_theta(e))); unbiased for grad J.
@@ -96,7 +102,7 @@ def pathwise_theta_loss(
     or ``residual_next_state`` of a learned forward model (estimator "model"). e (B, act_dim) is held fixed.
     """
     a = action_map.forward(theta, jax.lax.stop_gradient(e), slope_floor)  # (B, act_dim)
-    return -masked_mean(log_pinv_of_action_fn(a), mask)
+    return -_mean(log_pinv_of_action_fn(a), weights)
 
 
 def residual_next_state(
@@ -118,7 +124,6 @@ def inverse_dynamics_loss(
     obs: jax.Array,
     next_obs: jax.Array,
     e: jax.Array,
-    mask: jax.Array | None = None,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
     """Eq. 11 NLL of the binned inverse dynamics; returns (loss, metrics) for value_and_grad(has_aux=True).
 
@@ -127,6 +132,6 @@ def inverse_dynamics_loss(
     """
     logits = apply_fn(params, obs, next_obs)
     lp = log_prob(logits, e)  # (B,)
-    loss = -masked_mean(lp, mask)
-    metrics = {"inv_nll": loss, "inv_accuracy": accuracy(logits, e, mask), "gap_term": -loss}
+    loss = -jnp.mean(lp)
+    metrics = {"inv_nll": loss, "inv_accuracy": accuracy(logits, e), "gap_term": -loss}
     return loss, metrics
