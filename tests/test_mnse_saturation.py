@@ -1,0 +1,40 @@
+"""experiments.mnse_saturation at CPU size: one configuration per process, its summary merged into summary.json."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from experiments import mnse_saturation
+
+ROOT = Path(__file__).resolve().parents[1]  # where `python -m experiments.x` finds the packages
+
+
+def test_configurations_cover_the_grid():
+    """Three settings (ant y/u, halfcheetah y) x three methods, each with its own ctrl_cost_on and estimator."""
+    assert len(mnse_saturation.CONFIGS) == 9
+    args = mnse_saturation.config_args("ant_u_mnse_paper", seeds=5, steps=1_000_000)
+    assert {"env=ant", "eap=0.4", "ctrl_cost_on=u", "seeds=5", "mnse.theta_estimator=paper"} <= set(args)
+    assert "ctrl_cost_on=y" in mnse_saturation.config_args("halfcheetah_y_sac", seeds=1, steps=10)
+
+
+@pytest.mark.slow
+def test_two_configurations_merge_into_one_summary(tmp_path):
+    """Each call trains one configuration (pointmass in place of ant) and adds it to the same summary.json."""
+    tiny = ["--env", "pointmass", "--seeds", "2", "--steps", "3000", "learning_starts=1000", "num_envs=16"]
+    tiny += ["log_every=1000", "eval_every=1000", "hidden=[32,32]", "eval_episodes=4", "nse_samples=16"]
+    for config in ("ant_u_mnse", "ant_u_sac"):
+        cmd = [sys.executable, "-m", "experiments.mnse_saturation", "--out", str(tmp_path), "--config", config]
+        proc = subprocess.run([*cmd, *tiny], cwd=ROOT, capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+    runs = json.loads((tmp_path / "summary.json").read_text())["runs"]
+    assert set(runs) == {"ant_u_mnse", "ant_u_sac"}
+    mnse, sac = runs["ant_u_mnse"], runs["ant_u_sac"]
+    assert len(mnse["final_eval_return"]) == 2 and len(sac["final_eval_return"]) == 2
+    assert mnse["config"]["ctrl_cost_on"] == "u" and mnse["config"]["mnse"]["theta_estimator"] == "model"
+    assert mnse["slope_min"] is not None and sac["slope_min"] is None  # the map's slopes are MNSE's alone
+    assert (tmp_path / "ant_u_mnse" / "metrics.jsonl").is_file()
