@@ -125,7 +125,7 @@ PRESETS: dict[str, dict[str, Any]] = {
             "normalize_reward": True,
         },
     },
-    # High-throughput SAC/MNSE on MJX (FastSAC / FastTD3 regime, issue 15): many envs, large batches, a few updates
+    # High-throughput SAC/MNSE on MJX (the FastSAC / FastTD3 regime): many envs, large batches, a few updates
     # per vector step (4 x 8192 per 1024 env steps), gamma 0.97, a small initial temperature and LayerNorm in the
     # critics. Each choice is an ablation of `python -m benchmarks.time_to_return --plan`; none is measured yet.
     "throughput": {

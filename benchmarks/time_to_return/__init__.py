@@ -1,4 +1,4 @@
-"""Wall-clock time to a walking ant (issue 15): T3000 per configuration, ours against Brax's PPO and SAC.
+"""Wall-clock time to a walking ant: T3000 per configuration, ours against Brax's PPO and SAC.
 
     python -m benchmarks.time_to_return --out results/time_to_return --repeats 3     # all default configurations
     python -m benchmarks.time_to_return --plan --gpus 8                               # what fits one device call

@@ -179,8 +179,8 @@ def step_metrics(extras: dict[str, jax.Array], config: TrainConfig, eap: float |
 
     `eap`: the run's EAP (a number, or (num_envs, 1) in an `eaps` sweep: `training.base.run_eap`); None: config.eap.
     """
-    from mnse_jax.envs import DEFAULT_ACTUATOR, redundant_mask  # late: envs imports brax
+    from mnse_jax.envs import redundant_mask, resolve_actuator  # late: envs imports brax
 
-    actuator = DEFAULT_ACTUATOR[config.env] if config.actuator == "default" else config.actuator
+    actuator = resolve_actuator(config.env, config.actuator)
     eap = config.eap if eap is None else eap
     return {"inner_redundant_fraction": jnp.mean(redundant_mask(extras["e"], eap, actuator))}

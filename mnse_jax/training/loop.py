@@ -201,6 +201,7 @@ def _run_locked(
         writer = MetricsWriter(run_dir / METRICS_FILE) if primary else _NoWriter()
     bar = _progress(config, config.env_steps_after(start_chunk)) if primary else None
     saved_layout = {"layout": layout.record()}
+    labels = config.run_labels  # run_seed, run_eap, ...: the same in every row
     interrupted = False
     chunks_done = saved_chunk = start_chunk
     stop = GracefulInterrupt()
@@ -220,7 +221,7 @@ def _run_locked(
                 if (chunk + 1) % config.chunks_per_eval == 0 or last:
                     record.update(_host(layout.host_metrics(fns.evaluate(state)), seeds))
                 diverged = guard.mark(record, seeds)
-                writer.write({"chunk": chunk + 1, **config.run_labels, **record})  # run_seed, run_eap, ...
+                writer.write({"chunk": chunk + 1, **labels, **record})
                 guard.stop_if_diverged(diverged, record, run_dir, ckpt.latest_step())
                 chunks_done = chunk + 1
                 if bar is not None:

@@ -100,20 +100,24 @@ class Layout:
         """`compile_trainer`'s programs, jitted with the run axis sharded (unchanged for one device)."""
         if not self.sharded:
             return compile_trainer(trainer)
-        init_runs, pad, s = _init_runs(trainer), self.padded_runs - self.runs, self.sharding
-        repeat_last = lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], pad, axis=0)]) if pad else x
+        init_runs, s = _init_runs(trainer), self.sharding
         replicated = NamedSharding(self.mesh, PartitionSpec())
         local = lambda fn: jax.shard_map(
             jax.vmap(fn), mesh=self.mesh, in_specs=s.spec, out_specs=s.spec, check_vma=False
         )
         return Compiled(
-            init=jax.jit(
-                lambda keys: jax.tree.map(repeat_last, init_runs(keys)), in_shardings=replicated, out_shardings=s
-            ),
+            init=jax.jit(lambda keys: self.pad(init_runs(keys)), in_shardings=replicated, out_shardings=s),
             prefill=jax.jit(local(trainer.prefill), donate_argnums=0),
             chunk=jax.jit(local(trainer.train_chunk), donate_argnums=0),
             evaluate=jax.jit(local(trainer.evaluate)),
         )
+
+    def pad(self, tree: Any) -> Any:
+        """Every leaf with its last run repeated up to `padded_runs` (the padding runs; unchanged without)."""
+        extra = self.padded_runs - self.runs
+        if not extra:
+            return tree
+        return jax.tree.map(lambda x: jnp.concatenate([x, jnp.repeat(x[-1:], extra, axis=0)]), tree)
 
     def keys(self, config: TrainConfig) -> Any:
         """The runs' keys as `init` takes them (host values when sharded: every process passes the same)."""
@@ -131,12 +135,8 @@ class Layout:
 
     def abstract_state(self, trainer: Trainer, config: TrainConfig) -> Any:
         """The state's abstract values to restore a checkpoint into."""
-        if not self.sharded:
-            return jax.eval_shape(jax.vmap(trainer.init), seed_keys(config))
-        padded = jnp.concatenate(
-            [seed_keys(config), jnp.repeat(seed_keys(config)[-1:], self.padded_runs - self.runs, 0)]
-        )
-        return self.spec(jax.eval_shape(jax.vmap(trainer.init), padded))
+        abstract = jax.eval_shape(lambda keys: self.pad(jax.vmap(trainer.init)(keys)), seed_keys(config))
+        return self.spec(abstract) if self.sharded else abstract
 
     def host_metrics(self, metrics: Any) -> Any:
         """The metrics of the real runs (padding dropped), readable on every process."""
