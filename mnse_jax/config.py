@@ -33,7 +33,7 @@ from mnse_jax.sections import (
     TD3Config,
     section_fields,
 )
-from mnse_jax.validation import unused_section_error, validate
+from mnse_jax.validation import follow_env, unused_section_error, validate
 
 __all__ = ["SECTIONS", "ConfigError", "TrainConfig", "unused_section_error", "validate"]
 
@@ -61,7 +61,7 @@ class TrainConfig:
         "key at a time (not with noveld.coefs / minred.coefs)",
     )
     backend: str = _f("mjx", "Brax physics backend for the MuJoCo environments")
-    episode_length: int = _f(1000, "time limit in environment steps (a truncation, not a termination)")
+    episode_length: int | None = _f(None, "time limit in env steps (a truncation); null = the env's (1000 or 500)")
     solver_iterations: int | None = _f(None, "MuJoCo solver iterations; null keeps Brax's per-env setting")
     ls_iterations: int | None = _f(None, "MuJoCo line-search iterations; null keeps Brax's per-env setting")
     ctrl_cost_on: str = _f(
@@ -135,8 +135,9 @@ class TrainConfig:
         return build(apply_overrides(values, overrides))
 
     def replace(self, **changes: Any) -> TrainConfig:
-        """A copy with `changes` (top-level keys, sections as dicts or dataclasses, dotted keys), validated."""
-        return build(apply_overrides(as_dict(self), changes))
+        """A copy with `changes` (top-level keys, sections as dicts or dataclasses, dotted keys), validated; the
+        env's own time limit follows a new `env` (`episode_length` unless set away from the old env's)."""
+        return build(apply_overrides(follow_env(as_dict(self), changes), changes))
 
     # --- runs trained together
     @property

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from mnse_jax import algorithms
 from mnse_jax.algorithms import ALGO_NAMES
@@ -35,8 +35,22 @@ def _check_eaps(c: TrainConfig) -> None:
             raise ConfigError(f"eaps and {key} are both set; allowed: one sweep key at a time")
 
 
+def follow_env(values: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
+    """``values`` (a config as a dict) with ``episode_length`` reset to None (the env's) where ``changes`` picks
+    another env and leaves ``episode_length`` alone, if it was the old env's own time limit."""
+    from mnse_jax.envs import registry
+
+    env = changes.get("env")
+    if env is None or env == values["env"] or "episode_length" in changes:
+        return values
+    if values["episode_length"] == registry.get(values["env"]).episode_length:
+        return {**values, "episode_length": None}
+    return values
+
+
 def validate(c: TrainConfig) -> None:
-    """Raise ConfigError (one line) for the first value outside what is allowed."""
+    """Raise ConfigError (one line) for the first value outside what is allowed; ``episode_length=None`` becomes the
+    env's time limit."""
     from mnse_jax.envs import ACTUATORS, ENV_NAMES  # late import: envs imports brax
 
     allowed("env", c.env, ENV_NAMES)
@@ -53,6 +67,17 @@ def validate(c: TrainConfig) -> None:
         raise ConfigError(f"eap={c.eap!r} is out of range; allowed: 0 < eap <= 1")
     if c.eaps is not None:
         _check_eaps(c)
+    from mnse_jax.envs import registry
+
+    if c.episode_length is None:  # the env's own time limit, written into the config (and config.yaml)
+        object.__setattr__(c, "episode_length", registry.get(c.env).episode_length)
+    if c.env in registry.METAWORLD_ENVS:
+        from mnse_jax.envs.metaworld import require_warp
+
+        try:
+            require_warp(c.env)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
     for name in ("episode_length", "seeds", "num_envs", "total_steps", "log_every", "eval_every", "eval_episodes"):
         positive(name, getattr(c, name))
     for name in ("checkpoint_every", "batch_size", "buffer_size", "update_unroll"):

@@ -52,9 +52,11 @@ class EnvSpec:
     """Brax's MJX solver setting ``(opt.iterations, opt.ls_iterations)`` that ``make`` keeps unless overridden;
     None: no physics solver (``solver_iterations``/``ls_iterations`` are then an error)."""
     episode_length: int = 1000
-    """Time limit in env steps; ``make``'s and the configuration's default (1000) equals every entry's (tested)."""
+    """Time limit in env steps: what ``make`` and the configuration use when their ``episode_length`` is None."""
     fresh_reset: bool = False
     """``fresh_reset=None`` picks this: re-sample the initial state on auto-reset instead of replaying the first."""
+    sized: bool = False
+    """The factory also takes ``worlds``: how many envs one call may step together (``make``'s ``worlds``)."""
 
     def __post_init__(self) -> None:
         if self.actuator not in ACTUATORS:
@@ -92,6 +94,20 @@ def _physics(name: str, actuator: str, paper_eap: float, solver: tuple[int, int]
     return EnvSpec(name, functools.partial(_brax, name), actuator, paper_eap, solver)
 
 
+def _metaworld(name: str, actuator: str) -> EnvSpec:
+    """The entry of Meta-World task ``name`` (MJX's Warp backend; its XML's solver; 500-step episodes; a new goal
+    and object position every episode)."""
+
+    def factory(backend: str, worlds: int | None = None) -> Env:
+        if backend != "mjx":
+            raise ValueError(f"backend={backend!r} is not allowed for env={name!r}; it runs on MJX (Warp): use mjx")
+        from mnse_jax.envs.metaworld import make_sawyer
+
+        return make_sawyer(name, **({} if worlds is None else {"max_worlds": worlds}))
+
+    return EnvSpec(name, factory, actuator, 0.4, None, episode_length=500, fresh_reset=True, sized=True)
+
+
 ENVS: dict[str, EnvSpec] = register(
     # Solver settings are Brax's: ant.py/humanoid.py set 1/4; the others' XML sets iterations=4 and keeps
     # MuJoCo's default ls_iterations=50.
@@ -104,7 +120,13 @@ ENVS: dict[str, EnvSpec] = register(
     # fixed goal for the whole run).
     EnvSpec("pointmass", lambda backend: PointMass(), "deadzone", None, None, fresh_reset=True),
     EnvSpec("onestep", lambda backend: OneStep(), "none", None, None),
+    # Meta-World v3 (paper table 2: saturation for pick-place and hammer, dead zone for door-open and assembly).
+    _metaworld("pick-place", "saturation"),
+    _metaworld("hammer", "saturation"),
+    _metaworld("door-open", "deadzone"),
+    _metaworld("assembly", "deadzone"),
 )
+METAWORLD_ENVS: tuple[str, ...] = tuple(n for n, s in ENVS.items() if s.sized)
 ENV_NAMES: tuple[str, ...] = tuple(ENVS)
 PHYSICS_ENVS: tuple[str, ...] = tuple(n for n, s in ENVS.items() if s.physics)
 # Read-only views of the entries, kept under their old names.
@@ -135,7 +157,7 @@ def make(
     actuator: str = "default",
     eap: float = 1.0,
     backend: str = "mjx",
-    episode_length: int = 1000,
+    episode_length: int | None = None,
     solver_iterations: int | None = None,
     ls_iterations: int | None = None,
     auto_reset: bool = True,
@@ -143,10 +165,12 @@ def make(
     base: Env | None = None,
     ctrl_cost_on: str = "y",
     eap_in_state: bool = False,
+    worlds: int | None = None,
 ) -> Env:
     """Return AutoReset(Episode(Actuator(TracedOnce(base)))) for env ``name`` (no AutoReset if ``auto_reset=False``).
 
-    ``actuator="default"`` takes the entry's (``resolve_actuator``); ``solver_iterations``/``ls_iterations``
+    ``actuator="default"`` takes the entry's (``resolve_actuator``), ``episode_length=None`` the entry's time limit;
+    ``solver_iterations``/``ls_iterations``
     override MJX's ``opt.iterations``/``opt.ls_iterations`` (None keeps brax's per-env setting; physics
     envs only). ``backend`` is ignored by pointmass/onestep. ``fresh_reset`` (None: the entry's)
     re-samples the initial state on auto-reset instead of replaying the cached first one. ``base``: the
@@ -154,7 +178,8 @@ def make(
     it fixes the physics, so ``backend`` and the solver settings must then be left at their defaults
     (``make_pair`` builds such a pair). ``ctrl_cost_on``: "y" (the env's control cost on the actuator output) or
     "u" (the same cost on the policy action; ``envs.ctrl_cost``). ``eap_in_state``: the actuator reads its EAP
-    from ``state.info["eap"]`` (set to ``eap`` at reset; a traced value, see ``ActuatorWrapper``).
+    from ``state.info["eap"]`` (set to ``eap`` at reset; a traced value, see ``ActuatorWrapper``). ``worlds``: the
+    most envs one call steps together, for the Meta-World envs (it sizes Warp's contact buffer; None: 16384).
     """
     entry = get(name)
     actuator = resolve_actuator(name, actuator)
@@ -162,7 +187,10 @@ def make(
     check_ctrl_cost_on(ctrl_cost_on)
     if isinstance(eap, bool) or not isinstance(eap, numbers.Real):
         raise ValueError(f"eap={eap!r} must be a Python number in (0, 1]")
-    _check_positive_int("episode_length", episode_length, allow_none=False)
+    _check_positive_int("episode_length", episode_length, allow_none=True)
+    _check_positive_int("worlds", worlds, allow_none=True)
+    if episode_length is None:
+        episode_length = entry.episode_length
     _check_positive_int("solver_iterations", solver_iterations, allow_none=True)
     _check_positive_int("ls_iterations", ls_iterations, allow_none=True)
     if not isinstance(auto_reset, bool):
@@ -173,13 +201,13 @@ def make(
         raise ValueError(f"fresh_reset={fresh_reset!r} must be None or a bool")
 
     if base is None:
-        base = _make_base(entry, backend, solver_iterations, ls_iterations)
+        base = _make_base(entry, backend, solver_iterations, ls_iterations, worlds)
     elif not isinstance(base, TracedOnce):
         raise ValueError(f"base={type(base).__name__} is not allowed; expected a TracedOnce env (traced(other_env))")
-    elif (backend, solver_iterations, ls_iterations) != ("mjx", None, None):
+    elif (backend, solver_iterations, ls_iterations, worlds) != ("mjx", None, None, None):
         raise ValueError(
-            f"backend={backend!r}, solver_iterations={solver_iterations!r}, ls_iterations={ls_iterations!r} with "
-            "base=...: the base env fixes the physics; leave them at their defaults"
+            f"backend={backend!r}, solver_iterations={solver_iterations!r}, ls_iterations={ls_iterations!r}, "
+            f"worlds={worlds!r} with base=...: the base env fixes the physics; leave them at their defaults"
         )
     env = place_ctrl_cost(ActuatorWrapper(base, actuator, float(eap), eap_in_state), name, base.env, ctrl_cost_on)
     env = EpisodeWrapper(env, episode_length, action_repeat=1)
@@ -195,7 +223,7 @@ def make_pair(name: str, **kwargs: object) -> tuple[Env, Env]:
         bad = "auto_reset" if "auto_reset" in kwargs else "base"
         raise ValueError(f"{bad}={kwargs[bad]!r} is not allowed in make_pair: it builds both stacks on a new base")
     env = make(name, **kwargs)
-    physics = ("backend", "solver_iterations", "ls_iterations")
+    physics = ("backend", "solver_iterations", "ls_iterations", "worlds")
     eval_kwargs = {k: v for k, v in kwargs.items() if k not in physics}
     return env, make(name, auto_reset=False, base=traced(env), **eval_kwargs)
 
@@ -209,14 +237,16 @@ def traced(env: Env) -> TracedOnce:
     return env
 
 
-def _make_base(entry: EnvSpec, backend: str, solver_iterations: int | None, ls_iterations: int | None) -> TracedOnce:
+def _make_base(
+    entry: EnvSpec, backend: str, solver_iterations: int | None, ls_iterations: int | None, worlds: int | None
+) -> TracedOnce:
     """The entry's bare env with its solver overrides, wrapped in ``TracedOnce``."""
     if not entry.physics and (solver_iterations is not None or ls_iterations is not None):
         raise ValueError(
-            f"solver_iterations={solver_iterations!r}, ls_iterations={ls_iterations!r}: {entry.name} has no "
-            f"physics solver; pass None (solver options apply to {PHYSICS_ENVS})"
+            f"solver_iterations={solver_iterations!r}, ls_iterations={ls_iterations!r}: {entry.name} takes no "
+            f"solver options; pass None (they apply to {PHYSICS_ENVS})"
         )
-    env = entry.factory(backend)
+    env = entry.factory(backend, worlds) if entry.sized else entry.factory(backend)
     overrides = {}
     if solver_iterations is not None:
         overrides["opt.iterations"] = int(solver_iterations)

@@ -107,7 +107,8 @@ def track_episodes(state: LoopState, nxt: State) -> tuple[dict[str, Any], Metric
 
     The fields are the stepped env state, `env_steps` counted up by the number of envs and each env's running
     return, reset where its episode ended. The metrics are the summed return and the number of the episodes that
-    ended in this step (`summarize_chunk` averages them per chunk) and the mean redundant-action fraction.
+    ended in this step (`summarize_chunk` averages them per chunk) and the mean redundant-action fraction; for
+    tasks with a success flag also the number of ended episodes that succeeded at some step.
     """
     done = nxt.done  # (E,)
     returns = state.episode_return + nxt.reward  # (E,)
@@ -121,12 +122,21 @@ def track_episodes(state: LoopState, nxt: State) -> tuple[dict[str, Any], Metric
         "finished_episodes": jnp.sum(done),
         "redundant_fraction": jnp.mean(nxt.info["redundant_fraction"]),
     }
+    if "episode_success" in nxt.metrics:  # tasks with a success flag (Meta-World): episodes that ever succeeded
+        metrics["finished_success"] = jnp.sum(jnp.where(done > 0, nxt.metrics["episode_success"], 0.0))
     return fields, metrics
 
 
 def discount(nxt: State) -> jax.Array:
     """(E,) 0 where the step terminated an episode, 1 otherwise (a time-limit truncation keeps 1)."""
     return 1.0 - nxt.done * (1.0 - nxt.info["truncation"])
+
+
+def worlds(config: TrainConfig) -> int:
+    """The most envs one call of the compiled program steps together: every run's training envs, evaluation
+    episodes plus entropy start states, or entropy samples (it sizes the Meta-World envs' contact buffer)."""
+    per_run = max(config.num_envs, config.eval_episodes + config.nse_states, config.nse_states * config.nse_samples)
+    return config.num_runs * per_run
 
 
 def make_envs(config: TrainConfig, *, env: Env | None = None, eval_env: Env | None = None) -> tuple[Env, Env]:
@@ -139,6 +149,7 @@ def make_envs(config: TrainConfig, *, env: Env | None = None, eval_env: Env | No
         solver_iterations=config.solver_iterations,
         ls_iterations=config.ls_iterations,
         ctrl_cost_on=config.ctrl_cost_on,
+        worlds=worlds(config),
         eap_in_state=config.eaps is not None,  # an EAP sweep: each run's EAP is a traced value of its env states
     )
     if env is None and eval_env is None:  # one trace of the physics for both (envs.TracedOnce)
@@ -178,8 +189,11 @@ def _mean_over_finished(total: jax.Array, count: jax.Array) -> jax.Array:
 def summarize_chunk(state: LoopState, metrics: Metrics) -> Metrics:
     """Per-chunk means of per-step metrics; the return over the episodes that finished in the chunk; counters."""
     finished = jnp.sum(metrics.pop("finished_episodes"))
+    succeeded = metrics.pop("finished_success", None)
     summary = {k: jnp.mean(v) for k, v in metrics.items() if k != "finished_return"}
     summary["train/episode_return"] = _mean_over_finished(jnp.sum(metrics["finished_return"]), finished)
+    if succeeded is not None:
+        summary["train/success_rate"] = _mean_over_finished(jnp.sum(succeeded), finished)
     summary["train/episodes"] = finished
     summary["env_steps"] = state.env_steps
     summary["updates"] = state.updates

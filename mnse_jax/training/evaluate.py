@@ -60,20 +60,24 @@ def make_evaluate(config: TrainConfig, eval_env: Env, agent: Agent, norm: Norm) 
         env_state = jax.tree.map(lambda x: x[: config.eval_episodes], reset)
         starts = jax.tree.map(lambda x: x[config.eval_episodes :], reset)
 
-        def body(carry: tuple[State, jax.Array, jax.Array], _: None) -> tuple[Any, jax.Array]:
-            env_state, alive, total = carry
+        def body(carry: tuple[State, jax.Array, jax.Array, jax.Array], _: None) -> tuple[Any, jax.Array]:
+            env_state, alive, total, success = carry
             action = agent.mode(state.agent, norm(state.obs_stats, env_state.obs))
             nxt = jax.vmap(eval_step)(env_state, action)
             total = total + alive * nxt.reward
+            if "success" in nxt.metrics:  # an episode succeeds if it reaches the task's success at any step
+                success = jnp.maximum(success, alive * nxt.metrics["success"])
             redundant = jnp.sum(alive * nxt.info["redundant_fraction"])
-            return (nxt, alive * (1.0 - nxt.done), total), jnp.stack([redundant, jnp.sum(alive)])
+            return (nxt, alive * (1.0 - nxt.done), total, success), jnp.stack([redundant, jnp.sum(alive)])
 
         alive = jnp.ones((config.eval_episodes,))
-        (_, _, total), per_step = jax.lax.scan(
-            body, (env_state, alive, jnp.zeros_like(alive)), None, length=config.episode_length
+        (_, _, total, success), per_step = jax.lax.scan(
+            body, (env_state, alive, jnp.zeros_like(alive), jnp.zeros_like(alive)), None, length=config.episode_length
         )
         counts = jnp.sum(per_step, axis=0)
+        extra = {"eval/success_rate": jnp.mean(success)} if "success" in env_state.metrics else {}
         return {
+            **extra,
             "eval/episode_return": jnp.mean(total),
             "eval/episode_return_std": jnp.std(total),
             "eval/episode_length": counts[1] / config.eval_episodes,
