@@ -67,14 +67,17 @@ def train_and_summarize(args: list[str], run_dir: Path) -> dict:
         "final_eval_return_summary": interval_summary(returns),
         "final_next_state_entropy": final["eval/next_state_entropy"],
         "final_redundant_fraction": final["eval/redundant_fraction"],
+        **({"final_success_rate": final["eval/success_rate"]} if "eval/success_rate" in final else {}),
         "curves": curve,
     }
 
 
 def curves(records: list[dict]) -> dict[str, list]:
-    """Per evaluation: env steps per seed and, per key, the value of each seed."""
+    """Per evaluation: env steps per seed and, per key, the value of each seed (success rates on tasks with one)."""
     keys = ("eval/episode_return", "eval/next_state_entropy", "eval/redundant_fraction")
     evals = [r for r in records if "eval/episode_return" in r]
+    if any("eval/success_rate" in r for r in evals):
+        keys = (*keys, "eval/success_rate")
     out: dict[str, list] = {"env_steps": [r["env_steps"] for r in evals]}
     for key in keys:
         out[key] = [np.atleast_1d(np.asarray(r.get(key, np.nan), dtype=float)).tolist() for r in evals]

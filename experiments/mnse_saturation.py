@@ -48,10 +48,12 @@ def config_args(name: str, seeds: int, steps: int, env: str | None = None) -> li
 
 
 def extra_metrics(run_dir: Path) -> dict:
-    """Final evaluation episode lengths, and the map's slope range and training redundant share where logged."""
+    """Final evaluation episode lengths, and the map's slope range, training redundant share and training success
+    rate where logged."""
     records = read_metrics(run_dir / "metrics.jsonl")
     last = lambda key: next((r[key] for r in reversed(records) if key in r), None)
-    out = {key: last(key) for key in ("eval/episode_length", "slope_min", "slope_max", "redundant_fraction")}
+    keys = ("eval/episode_length", "slope_min", "slope_max", "redundant_fraction", "train/success_rate")
+    out = {key: last(key) for key in keys}
     lengths = out["eval/episode_length"]
     if lengths is not None:
         out["eval_episode_length_median"] = float(np.median(lengths))
@@ -72,14 +74,19 @@ def main() -> None:
         print("\n".join(sorted(CONFIGS)))
         return
     keys = [*config_args(args.config, args.seeds, args.steps, args.env), *args.overrides]
-    args.out.mkdir(parents=True, exist_ok=True)
-    result = train_and_summarize(keys, args.out / args.config)
-    result.update(extra_metrics(args.out / args.config))
-    path = args.out / "summary.json"
+    train_config(args.config, keys, args.out)
+
+
+def train_config(name: str, keys: list[str], out: Path) -> None:
+    """Train configuration ``name`` (its ``key=value`` list) into ``out/name`` and merge it into out/summary.json."""
+    out.mkdir(parents=True, exist_ok=True)
+    result = train_and_summarize(keys, out / name)
+    result.update(extra_metrics(out / name))
+    path = out / "summary.json"
     summary = json.loads(path.read_text()) if path.exists() else header()
-    summary["runs"][args.config] = {**result, "header": header()}  # each config's own command, date and device
+    summary["runs"][name] = {**result, "header": header()}  # each config's own command, date and device
     path.write_text(json.dumps(summary, indent=2))
-    print(args.config, json.dumps({k: v for k, v in result.items() if k not in ("config", "curves")}), flush=True)
+    print(name, json.dumps({k: v for k, v in result.items() if k not in ("config", "curves")}), flush=True)
 
 
 if __name__ == "__main__":

@@ -52,10 +52,14 @@ def test_table_2_actuators_and_eap() -> None:
 
 
 def test_names_unique_and_views_follow_the_entries() -> None:
-    assert ENV_NAMES == ("ant", "halfcheetah", "hopper", "walker2d", "humanoid", "pointmass", "onestep")
+    assert ENV_NAMES == (
+        *("ant", "halfcheetah", "hopper", "walker2d", "humanoid", "pointmass", "onestep"),
+        *("pick-place", "hammer", "door-open", "assembly"),
+    )
     assert all(name == entry.name for name, entry in ENVS.items())
     assert dict(DEFAULT_ACTUATOR) == {n: e.actuator for n, e in ENVS.items()}
-    assert dict(registry.DEFAULT_FRESH_RESET) == {**dict.fromkeys(TABLE_2, False), "pointmass": True, "onestep": False}
+    fresh = {**dict.fromkeys(TABLE_2, False), "pointmass": True, "onestep": False}
+    assert dict(registry.DEFAULT_FRESH_RESET) == {**fresh, **dict.fromkeys(registry.METAWORLD_ENVS, True)}
     with pytest.raises(TypeError):
         DEFAULT_ACTUATOR["ant"] = "none"  # type: ignore[index]
     a = ENVS["onestep"]
@@ -64,10 +68,23 @@ def test_names_unique_and_views_follow_the_entries() -> None:
 
 
 def test_entry_defaults_match_make_and_today() -> None:
-    """Every entry keeps today's defaults: a 1000-step episode (make's default), no solver on the toy envs."""
-    make_default = inspect.signature(make).parameters["episode_length"].default
-    assert {e.episode_length for e in ENVS.values()} == {make_default} == {1000}
-    assert {n: e.solver for n, e in ENVS.items() if not e.physics} == {"pointmass": None, "onestep": None}
+    """make's episode_length=None takes the entry's: 1000 steps, 500 for Meta-World (its max_path_length); Brax's
+    solver settings only on the Brax envs; Meta-World's table-2 actuators at EAP 0.4."""
+    assert inspect.signature(make).parameters["episode_length"].default is None
+    lengths = {n: e.episode_length for n, e in ENVS.items()}
+    assert lengths == {n: 500 if n in registry.METAWORLD_ENVS else 1000 for n in ENVS}
+    assert make("pointmass").episode_length == 1000 and make("pointmass", episode_length=7).episode_length == 7
+    assert {n: e.solver for n, e in ENVS.items() if not e.physics} == {
+        **{"pointmass": None, "onestep": None},
+        **dict.fromkeys(registry.METAWORLD_ENVS),
+    }
+    meta = {n: (e.actuator, e.paper_eap) for n, e in ENVS.items() if e.sized}
+    assert meta == {
+        "pick-place": ("saturation", 0.4),
+        "hammer": ("saturation", 0.4),
+        "door-open": ("deadzone", 0.4),
+        "assembly": ("deadzone", 0.4),
+    }
 
 
 @pytest.mark.parametrize("name", ["pointmass", "onestep"])

@@ -21,8 +21,7 @@ pytest.importorskip("warp", reason="the Meta-World envs need the metaworld extra
 import jax
 import jax.numpy as jnp
 
-from mnse_jax.envs.metaworld import TASKS, make_sawyer
-from mnse_jax.envs.metaworld.sawyer import SawyerState
+from mnse_jax.envs.metaworld import TASKS, make_sawyer, parity
 
 DATA = Path(__file__).parent / "data" / "metaworld"
 NAMES = sorted(TASKS)
@@ -42,111 +41,136 @@ def env_of(name: str):  # one env (one Warp model) per task for the whole module
     return _ENVS[name]
 
 
-def recorded_state(env, fx: dict[str, np.ndarray], e: int, qpos, qvel, mocap_pos, prev) -> SawyerState:
-    """Our pipeline state holding Meta-World's recorded physics of episode ``e``, its moved bodies and constants."""
-    body_pos = np.asarray(env.mj_model.body_pos, np.float64).copy()
-    for i, name in enumerate(fx["meta_reset_body_names"]):
-        body_pos[env.names.body(str(name))] = fx["ep_model_body_pos"][e, i]
-    consts = {ours: fx[f"ep_attr_{theirs}"][e] for ours, theirs in env.task.metaworld_attrs}
-    f32 = lambda x: jnp.asarray(x, jnp.float32)
-    return SawyerState(
-        qpos=f32(qpos),
-        qvel=f32(qvel),
-        qacc_warmstart=jnp.zeros(env.mj_model.nv, jnp.float32),
-        mocap_pos=f32(mocap_pos),
-        mocap_quat=f32(fx["ep_mocap_quat"][e]),
-        ctrl=jnp.zeros(env.mj_model.nu, jnp.float32),
-        body_pos=f32(body_pos),
-        prev=f32(prev),
-        succeeded=jnp.zeros((), jnp.float32),
-        consts={k: f32(v) for k, v in consts.items()},
-    )
-
-
 @pytest.mark.parametrize("name", NAMES)
 def test_reset_matches_metaworld(name: str) -> None:
-    """Placing from Meta-World's random vector gives its reset observation and model changes."""
-    env, fx = env_of(name), fixture(name)
-    for e in range(len(fx["ep_rand_vec"])):
-        state = env.task.place(env, env.settled_state(), jnp.asarray(fx["ep_rand_vec"][e], jnp.float32))
-        obs = np.asarray(env.reset_obs(state))
-        # The settled arm differs by up to ~1e-3 between MuJoCo 3.3.0 (float64) and 4.0.1 on Warp (float32).
-        np.testing.assert_allclose(obs, fx["ep_obs"][e], atol=2e-3, err_msg=f"{name} episode {e}")
-        for ours, theirs in env.task.metaworld_attrs:
-            np.testing.assert_allclose(state.consts[ours], fx[f"ep_attr_{theirs}"][e], atol=2e-3, err_msg=ours)
-        for i, body in enumerate(fx["meta_reset_body_names"]):
-            np.testing.assert_allclose(state.body_pos[env.names.body(str(body))], fx["ep_model_body_pos"][e, i], 1e-6)
+    """Placing from Meta-World's random vector gives its reset observation, constants and moved bodies."""
+    gap = parity.reset_gap(env_of(name), fixture(name))
+    # The settled arm differs by up to ~3e-4 between MuJoCo 3.3.0 (float64) and 4.0.1 on Warp (float32).
+    assert gap["obs"] < 2e-3 and gap["consts"] < 2e-3 and gap["body_pos"] < 1e-6, gap
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_step_logic_matches_metaworld(name: str) -> None:
     """Observation, reward and info from Meta-World's recorded states match its recorded ones (float32 rounding)."""
-    env, fx = env_of(name), fixture(name)
-    E, T = fx["step_reward"].shape
-
-    def logic(state: SawyerState, action: jax.Array):
-        d = env.kinematics(state)
-        current = env.current(d)
-        obs = env.observe(current, state.prev, state.consts["target_pos"])
-        reward, info = env.task.reward(env, d, obs, action, state.consts)
-        return obs, reward, info
-
-    logic = jax.jit(logic)
-    for e in range(E):
-        for t in range(T):
-            prev = fx["ep_obs"][e, :18] if t == 0 else fx["step_obs"][e, t - 1, :18]
-            state = recorded_state(
-                env, fx, e, fx["step_qpos"][e, t], fx["step_qvel"][e, t], fx["step_mocap_pos"][e, t], prev
-            )
-            obs, reward, info = logic(state, jnp.asarray(fx["step_action"][e, t], jnp.float32))
-            where = f"{name} episode {e} step {t}"
-            np.testing.assert_allclose(obs, fx["step_obs"][e, t], atol=1e-5, err_msg=where)
-            np.testing.assert_allclose(reward, fx["step_reward"][e, t], rtol=1e-4, atol=1e-4, err_msg=where)
-            for key, value in info.items():
-                np.testing.assert_allclose(
-                    value, fx[f"step_info_{key}"][e, t], rtol=1e-4, atol=1e-4, err_msg=f"{where} {key}"
-                )
+    gap = parity.logic_gap(env_of(name), fixture(name))
+    assert gap["obs"] < 1e-5, gap
+    assert max(v for k, v in gap.items() if k != "obs") < 1e-4, gap
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_physics_replay_tracks_metaworld(name: str) -> None:
     """Meta-World's random action sequences replayed from its reset states: hand and objects stay close."""
-    env, fx = env_of(name), fixture(name)
-    E, T = fx["step_reward"].shape
-    states = [
-        recorded_state(env, fx, e, fx["ep_qpos"][e], fx["ep_qvel"][e], fx["ep_mocap_pos"][e], fx["ep_obs"][e, :18])
-        for e in range(E)
-    ]
-    batch = jax.tree.map(lambda *x: jnp.stack(x), *states)
-    state0 = jax.vmap(env.state_from)(batch)
-    actions = jnp.asarray(np.swapaxes(fx["step_action"], 0, 1), jnp.float32)  # (T, E, 4)
-
-    def body(s, a):
-        s = jax.vmap(env.step)(s, a)
-        return s, s.obs
-
-    _, obs = jax.jit(lambda s, a: jax.lax.scan(body, s, a))(state0, actions)
-    err = np.abs(np.swapaxes(np.asarray(obs), 0, 1)[..., :18] - fx["step_obs"][..., :18]).max(axis=(0, 2))  # (T,)
-    # Hand, gripper and object after 1, 10 and T steps (metres and quaternion units).
+    err = parity.replay_drift(env_of(name), fixture(name))  # (T,), metres and quaternion units
     assert err[0] < 2e-3, err[:3]
     assert err[9] < 1e-2, err[:10]
-    assert err[T - 1] < 5e-2, err
+    assert err[-1] < 5e-2, err
 
 
 @pytest.mark.parametrize("name", NAMES)
 def test_expert_succeeds_as_in_metaworld(name: str) -> None:
     """The scripted expert (JAX port) on Meta-World's 40 expert resets, 200 steps: success rate within 10 points."""
     env, fx = env_of(name), fixture(name)
-    steps = 200
-    first = fx["expert_first_success_step"]
-    theirs = float(np.mean((first >= 0) & (first < steps)))
-    rand = jnp.asarray(fx["expert_rand_vec"], jnp.float32)
-    state0 = jax.vmap(lambda r: env.state_from(env.task.place(env, env.settled_state(), r)))(rand)
-
-    def body(s, _):
-        s = jax.vmap(env.step)(s, jax.vmap(env.task.expert)(s.obs))
-        return s, s.metrics["success"]
-
-    _, success = jax.jit(lambda s: jax.lax.scan(body, s, None, length=steps))(state0)
-    ours = float(np.mean(np.asarray(success).max(axis=0) > 0))
+    run = parity.expert_rollout(env, fx, steps=200)
+    ours, theirs = parity.success_rates(fx, run["first_success_step"], steps=200)
     assert abs(ours - theirs) <= 0.10, (ours, theirs)
+    # episode_success (what the trainer's success_rate counts) latches the first success for the rest of the episode.
+    np.testing.assert_array_equal(run["episode_success"], np.maximum.accumulate(run["success"], axis=0))
+
+
+def test_evaluation_reports_success_rate() -> None:
+    """The evaluation's success_rate: 1 for the scripted expert, 0 for a policy that never moves (pick-place)."""
+    from types import SimpleNamespace
+
+    from flax import struct
+
+    from mnse_jax.config import TrainConfig
+    from mnse_jax.training.base import make_envs
+    from mnse_jax.training.evaluate import make_evaluate
+
+    config = TrainConfig.from_preset(
+        "smoke", env="pick-place", actuator="none", episode_length=120, eval_episodes=4, nse_states=2, nse_samples=8
+    )
+    _, eval_env = make_envs(config)
+    expert = jax.vmap(TASKS["pick-place"].expert)
+
+    def mode(use_expert: jax.Array, obs: jax.Array) -> jax.Array:
+        return jnp.where(use_expert, expert(obs), 0.0)
+
+    @struct.dataclass
+    class Envs:
+        info: dict
+
+    @struct.dataclass
+    class Probe:  # what make_evaluate reads of a train state
+        agent: jax.Array
+        eval_key: jax.Array
+        env_steps: jax.Array
+        env_state: Envs
+        obs_stats: None = None
+
+    agent = SimpleNamespace(mode=mode, act=lambda s, obs, key: (mode(s, obs), {}))
+    evaluate = jax.jit(make_evaluate(config, eval_env, agent, norm=lambda stats, obs: obs))
+    for use_expert, rate in ((True, 1.0), (False, 0.0)):
+        state = Probe(jnp.asarray(use_expert), jax.random.PRNGKey(0), jnp.asarray(0), Envs(info={}))
+        metrics = evaluate(state)
+        assert float(metrics["eval/success_rate"]) == rate, (use_expert, metrics)
+
+
+def test_missing_warp_is_one_line_exit_2() -> None:
+    """Without warp-lang, asking for a Meta-World env is a one-line error naming the extra, exit status 2."""
+    import os
+    import subprocess
+    import sys
+
+    blocker = (
+        "import sys, importlib.abc, runpy\n"
+        "class NoWarp(importlib.abc.MetaPathFinder):\n"
+        "    def find_spec(self, name, path, target=None):\n"
+        "        if name == 'warp' or name.startswith('warp.'):\n"
+        "            raise ModuleNotFoundError(\"No module named 'warp'\", name='warp')\n"
+        "sys.meta_path.insert(0, NoWarp())\n"
+        "sys.argv = ['train', 'env=door-open']\n"
+        "runpy.run_module('mnse_jax.train', run_name='__main__')\n"
+    )
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    proc = subprocess.run([sys.executable, "-c", blocker], capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 2, proc.stderr
+    assert proc.stderr.splitlines() == [
+        "error: env='door-open' runs on the Warp backend of MJX, which needs warp-lang: pip install -e \".[metaworld]\""
+    ]
+    assert proc.stdout == ""
+
+
+@pytest.mark.slow
+def test_train_cli_on_a_metaworld_task_logs_success(tmp_path: Path) -> None:
+    """`python -m mnse_jax.train env=hammer` trains MNSE behind the table-2 actuator and logs success rates."""
+    import json
+    import os
+    import subprocess
+    import sys
+
+    import yaml
+
+    run = tmp_path / "run"
+    args = [
+        *("env=hammer", "eap=0.4", "preset=smoke", "num_envs=4", "episode_length=50", "total_steps=400"),
+        *("learning_starts=200", "log_every=200", "eval_every=400", "checkpoint_every=400", "eval_episodes=2"),
+        *("nse_states=2", "nse_samples=8", f"run_dir={run}"),
+    ]
+    env = {**os.environ, "JAX_PLATFORMS": "cpu"}
+    proc = subprocess.run(
+        [sys.executable, "-m", "mnse_jax.train", *args], capture_output=True, text=True, timeout=900, env=env
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    config = yaml.safe_load((run / "config.yaml").read_text())
+    assert (config["env"], config["algo"], config["actuator"], config["episode_length"]) == (
+        "hammer",
+        "mnse",
+        "default",
+        50,
+    )
+    records = [json.loads(line) for line in (run / "metrics.jsonl").read_text().splitlines()]
+    last = records[-1]
+    assert 0.0 <= last["train/success_rate"] <= 1.0 and last["train/episodes"] >= 4
+    assert 0.0 <= last["eval/success_rate"] <= 1.0
+    assert last["redundant_fraction"] > 0.3  # saturation at eap 0.4 on random-ish actions

@@ -1,0 +1,54 @@
+"""SAC against MNSE on Meta-World behind the paper's table-2 actuators at EAP 0.4, K vmapped seeds per process.
+
+    python -m experiments.metaworld --out results/metaworld --config pick-place_mnse
+    python -m experiments.metaworld --list
+
+Configurations `<env>_<method>`: pick-place (saturation at eap 0.4) or door-open (dead zone at eap 0.4), method
+sac or mnse (the default theta estimator). Each call trains one configuration into `--out/<config>/` and merges its
+summary into `--out/summary.json` (the same fields as experiments.mnse_saturation, with the final evaluation's
+success rate per seed and the training success rate). Extra `key=value` arguments go to the TrainConfig.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from experiments.mnse_saturation import METHODS, train_config
+
+SETTINGS = {"pick-place": ("pick-place", "saturation"), "door-open": ("door-open", "deadzone")}
+CONFIGS = {f"{s}_{m}": (s, m) for s in SETTINGS for m in ("sac", "mnse")}
+
+
+def config_args(name: str, seeds: int, steps: int) -> list[str]:
+    """The `key=value` arguments of configuration `name`."""
+    setting, method = CONFIGS[name]
+    env, actuator = SETTINGS[setting]
+    return [
+        f"env={env}",
+        f"actuator={actuator}",
+        "eap=0.4",
+        f"seeds={seeds}",
+        f"total_steps={steps}",
+        f"checkpoint_every={10 * steps}",
+        *METHODS[method],
+    ]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=Path("results/metaworld"))
+    parser.add_argument("--config", choices=sorted(CONFIGS))
+    parser.add_argument("--list", action="store_true", help="print the configuration names and exit")
+    parser.add_argument("--seeds", type=int, default=5)
+    parser.add_argument("--steps", type=int, default=1_000_000)
+    parser.add_argument("overrides", nargs="*", help="extra key=value TrainConfig overrides")
+    args = parser.parse_args()
+    if args.list or args.config is None:
+        print("\n".join(sorted(CONFIGS)))
+        return
+    train_config(args.config, [*config_args(args.config, args.seeds, args.steps), *args.overrides], args.out)
+
+
+if __name__ == "__main__":
+    main()
