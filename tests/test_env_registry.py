@@ -52,10 +52,9 @@ def test_table_2_actuators_and_eap() -> None:
 
 
 def test_names_unique_and_views_follow_the_entries() -> None:
-    assert ENV_NAMES == (
-        *("ant", "halfcheetah", "hopper", "walker2d", "humanoid", "pointmass", "onestep"),
-        *("pick-place", "hammer", "door-open", "assembly"),
-    )
+    names = ("ant", "halfcheetah", "hopper", "walker2d", "humanoid", "pointmass", "onestep")
+    names = (*names, "pick-place", "hammer", "door-open", "assembly")
+    assert names == ENV_NAMES
     assert all(name == entry.name for name, entry in ENVS.items())
     assert dict(DEFAULT_ACTUATOR) == {n: e.actuator for n, e in ENVS.items()}
     fresh = {**dict.fromkeys(TABLE_2, False), "pointmass": True, "onestep": False}

@@ -58,6 +58,14 @@ def test_step_logic_matches_metaworld(name: str) -> None:
 
 
 @pytest.mark.parametrize("name", NAMES)
+def test_step_logic_matches_metaworld_along_expert_episodes(name: str) -> None:
+    """The same along Meta-World's recorded expert episodes (grasp, lift, success): the success flag never differs;
+    the reward within 1e-3, as the episode constants come from our reset (its arm settle is ~3e-4 from theirs)."""
+    gap = parity.expert_logic_gap(env_of(name), fixture(name))
+    assert gap["success"] == 0.0 and gap["obs"] < 1e-5 and gap["reward"] < 1e-3, gap
+
+
+@pytest.mark.parametrize("name", NAMES)
 def test_physics_replay_tracks_metaworld(name: str) -> None:
     """Meta-World's random action sequences replayed from its reset states: hand and objects stay close."""
     err = parity.replay_drift(env_of(name), fixture(name))  # (T,), metres and quaternion units
@@ -68,11 +76,11 @@ def test_physics_replay_tracks_metaworld(name: str) -> None:
 
 @pytest.mark.parametrize("name", NAMES)
 def test_expert_succeeds_as_in_metaworld(name: str) -> None:
-    """The scripted expert (JAX port) on Meta-World's 40 expert resets, 200 steps: success rate within 10 points."""
+    """The scripted expert (JAX port) on Meta-World's 40 expert resets, 200 steps: success rate within 5 points."""
     env, fx = env_of(name), fixture(name)
     run = parity.expert_rollout(env, fx, steps=200)
     ours, theirs = parity.success_rates(fx, run["first_success_step"], steps=200)
-    assert abs(ours - theirs) <= 0.10, (ours, theirs)
+    assert abs(ours - theirs) <= 0.05, (ours, theirs)
     # episode_success (what the trainer's success_rate counts) latches the first success for the rest of the episode.
     np.testing.assert_array_equal(run["episode_success"], np.maximum.accumulate(run["success"], axis=0))
 

@@ -326,7 +326,7 @@ def expert_episodes(env: Any, task: str, spec: TaskSpec, seeds: list[int], clip:
         reset_qpos, reset_qvel = env.data.qpos.copy(), env.data.qvel.copy()
         ret, first = 0.0, -1
         for t in range(EXPERT_STEPS):
-            action = policy.get_action(obs)
+            action = policy.get_action(obs.copy())  # door-open's policy edits its argument in place
             nobs, reward, terminated, truncated, info = env.step(action)
             clip.step(env, nobs)
             assert not terminated and truncated == (t == EXPERT_STEPS - 1)

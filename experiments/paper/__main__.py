@@ -22,7 +22,11 @@ from experiments.paper import figures, grid, runner, summary
 from mnse_jax.provenance import provenance
 
 DEFAULTS = {
-    "fig3": (("ant", "halfcheetah", "hopper", "walker2d", "humanoid"), ("mnse", "sac", "noveld", "minred"), 5),
+    "fig3": (
+        ("ant", "halfcheetah", "hopper", "walker2d", "humanoid", "pick-place", "hammer", "door-open", "assembly"),
+        ("mnse", "sac", "noveld", "minred"),
+        5,
+    ),
     "fig4": (("ant", "halfcheetah"), ("sac", "mnse", "td3", "ppo"), 5),
     "fig5": (("ant", "halfcheetah", "hopper", "walker2d"), ("mnse",), 3),
 }

@@ -29,6 +29,7 @@ PPO_OWN_STEPS = 20_000_000  # Figure 4's PPO at its own budget, reported separat
 SPS = {"sac": (19_600, 146_000), "td3": (19_600, 146_000), "mnse": (13_600, 103_000)}
 SPS |= {"noveld": (12_000, 45_000), "minred": (12_000, 45_000), "ppo": (400_000, 1_500_000)}
 ENV_SPEED = {"ant": 1.0, "halfcheetah": 1.0, "hopper": 1.3, "walker2d": 1.1, "humanoid": 0.4}
+ENV_SPEED |= dict.fromkeys(("pick-place", "hammer", "door-open", "assembly"), 0.2)  # Meta-World on MJX-Warp
 COMPILE_S, EVAL_S = 90.0, 4.0  # compile of the four programs (MJX); one evaluation of every run
 
 

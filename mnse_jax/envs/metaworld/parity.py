@@ -6,6 +6,7 @@ them). ``fx`` is one task's fixture as a dict of arrays (``np.load``); every fun
 
 from __future__ import annotations
 
+from functools import partial
 from typing import Any
 
 import jax
@@ -73,6 +74,38 @@ def logic_gap(env: SawyerEnv, fx: dict[str, np.ndarray]) -> dict[str, float]:
                 theirs = fx["step_reward"][e, t] if key == "reward" else fx[f"step_info_{key[5:]}"][e, t]
                 gap = abs(float(ours) - float(theirs)) / max(1.0, abs(float(theirs)))
                 gaps[key] = max(gaps.get(key, 0.0), gap)
+    return gaps
+
+
+def expert_logic_gap(env: SawyerEnv, fx: dict[str, np.ndarray]) -> dict[str, float]:
+    """Along Meta-World's two recorded 500-step expert episodes (grasps, lifts, successes: branches that random
+    actions never reach): the largest gap of our obs, reward (relative to max(1, |reward|)) and success flag, from
+    each recorded state after the first. The episode constants are ours (the reset from the same random vector)."""
+
+    @jax.jit
+    def logic(state: SawyerState, action: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
+        d = env.kinematics(state)
+        obs = env.observe(env.current(d), state.prev, state.consts["target_pos"])
+        reward, info = env.task.reward(env, d, obs, action, state.consts)
+        return obs, reward, info["success"]
+
+    gaps = {"obs": 0.0, "reward": 0.0, "success": 0.0}
+    full, steps = fx["expert_full_reward"].shape
+    for f in range(full):
+        placed = env.task.place(env, env.settled_state(), jnp.asarray(fx["expert_rand_vec"][f], jnp.float32))
+        for t in range(1, steps):
+            f32 = partial(jnp.asarray, dtype=jnp.float32)
+            state = placed.replace(
+                qpos=f32(fx["expert_full_qpos"][f, t]),
+                qvel=f32(fx["expert_full_qvel"][f, t]),
+                mocap_pos=f32(fx["expert_full_mocap_pos"][f, t]),
+                prev=f32(fx["expert_full_obs"][f, t - 1, :18]),
+            )
+            obs, reward, success = logic(state, fx["expert_full_action"][f, t])
+            theirs = float(fx["expert_full_reward"][f, t])
+            gaps["obs"] = max(gaps["obs"], float(np.abs(np.asarray(obs) - fx["expert_full_obs"][f, t]).max()))
+            gaps["reward"] = max(gaps["reward"], abs(float(reward) - theirs) / max(1.0, abs(theirs)))
+            gaps["success"] = max(gaps["success"], abs(float(success) - float(fx["expert_full_success"][f, t])))
     return gaps
 
 

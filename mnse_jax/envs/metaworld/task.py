@@ -9,6 +9,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mnse_jax.envs.metaworld.rewards import gripper_caging_reward
+
 RESAMPLES = 16
 """Candidates drawn per reset where a task rejects some random vectors (``Task.valid``); the first valid one is
 used. Meta-World redraws until one is valid; with these tasks' rules the chance that all 16 fail is below 1e-9."""
@@ -76,6 +78,29 @@ class Task:
 def move(from_xyz: jax.Array, to_xyz: jax.Array, p: float) -> jax.Array:
     """``metaworld.policies.policy.move``: a proportional step toward ``to_xyz`` (the env clips it to [-1, 1])."""
     return p * (to_xyz - from_xyz)
+
+
+def arm_caging_reward(
+    env: Any, d: Any, action: jax.Array, obj: jax.Array, consts: dict[str, jax.Array], **params: Any
+) -> jax.Array:
+    """``gripper_caging_reward`` of ``obj`` with the pads and fingers read from ``d`` and the episode's initial
+    object and tcp positions from ``consts``; ``params`` are the task's radii, thresholds and density flags."""
+    return gripper_caging_reward(
+        action,
+        obj,
+        left_pad=env.body_pos(d, "leftpad"),
+        right_pad=env.body_pos(d, "rightpad"),
+        tcp=env.tcp_center(d),
+        obj_init_pos=consts["obj_init_pos"],
+        init_tcp=consts["init_tcp"],
+        **params,
+    )
+
+
+def snap_x_to_hand(obj: jax.Array, hand: jax.Array, half_length: float) -> jax.Array:
+    """``obj`` with its x set to the hand's where they are within ``half_length``: the caging reward treats the object
+    as a sphere, and a long handle (hammer, wrench) counts as caged anywhere along it."""
+    return obj.at[0].set(jnp.where(jnp.abs(obj[0] - hand[0]) < half_length, hand[0], obj[0]))
 
 
 def set_free_joint_pos(env: Any, state: Any, joint: str, pos: jax.Array) -> Any:

@@ -31,8 +31,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mnse_jax.envs.metaworld.rewards import gripper_caging_reward, tolerance
-from mnse_jax.envs.metaworld.task import Task, move
+from mnse_jax.envs.metaworld.rewards import tolerance
+from mnse_jax.envs.metaworld.task import Task, arm_caging_reward, move, snap_x_to_hand
 
 WRENCH_HANDLE_LENGTH = 0.02
 PEG_BELOW_GOAL = (0.0, 0.0, 0.05)
@@ -93,19 +93,14 @@ class Assembly(Task):
     ) -> tuple[jax.Array, dict[str, jax.Array]]:
         hand, wrench = obs[:3], obs[4:7]
         wrench_center = d.site_xpos[env.names.site("RoundNut")]
-        # The caging reward treats the object as a sphere; the handle is long in x, so within half its length of the
-        # hand the handle's x counts as the hand's.
-        near_x = jnp.abs(wrench[0] - hand[0]) < WRENCH_HANDLE_LENGTH / 2.0
-        wrench_threshed = wrench.at[0].set(jnp.where(near_x, hand[0], wrench[0]))
+        wrench_threshed = snap_x_to_hand(wrench, hand, WRENCH_HANDLE_LENGTH / 2.0)
         quat = reward_quat(obs)
-        grab = gripper_caging_reward(
+        grab = arm_caging_reward(
+            env,
+            d,
             action,
             wrench_threshed,
-            left_pad=env.body_pos(d, "leftpad"),
-            right_pad=env.body_pos(d, "rightpad"),
-            tcp=env.tcp_center(d),
-            obj_init_pos=consts["obj_init_pos"],
-            init_tcp=consts["init_tcp"],
+            consts,
             obj_radius=0.015,
             pad_success_thresh=0.02,
             object_reach_radius=0.01,

@@ -23,8 +23,8 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from mnse_jax.envs.metaworld.rewards import gripper_caging_reward, tolerance
-from mnse_jax.envs.metaworld.task import Task, move
+from mnse_jax.envs.metaworld.rewards import tolerance
+from mnse_jax.envs.metaworld.task import Task, arm_caging_reward, move, snap_x_to_hand
 
 HAMMER_HANDLE_LENGTH = 0.14
 BOX_POS = (0.24, 0.85, 0.0)
@@ -62,19 +62,15 @@ class Hammer(Task):
     ) -> tuple[jax.Array, dict[str, jax.Array]]:
         hand, hammer = obs[:3], obs[4:7]
         hammer_head = hammer + jnp.asarray(HEAD_OFFSET)
-        # The caging reward treats the object as a sphere: the hammer's x snaps to the hand's along the handle.
-        near_x = jnp.abs(hammer[0] - hand[0]) < HAMMER_HANDLE_LENGTH / 2
-        hammer_threshed = hammer.at[0].set(jnp.where(near_x, hand[0], hammer[0]))
+        hammer_threshed = snap_x_to_hand(hammer, hand, HAMMER_HANDLE_LENGTH / 2)
         # _reward_quat: the hammer lying flat has quaternion (1, 0, 0, 0).
         reward_quat = jnp.maximum(1.0 - jnp.linalg.norm(obs[7:11] - jnp.array([1.0, 0.0, 0.0, 0.0])) / 0.4, 0.0)
-        reward_grab = gripper_caging_reward(
+        reward_grab = arm_caging_reward(
+            env,
+            d,
             action,
             hammer_threshed,
-            left_pad=env.body_pos(d, "leftpad"),
-            right_pad=env.body_pos(d, "rightpad"),
-            tcp=env.tcp_center(d),
-            obj_init_pos=consts["obj_init_pos"],
-            init_tcp=consts["init_tcp"],
+            consts,
             obj_radius=0.015,
             pad_success_thresh=0.02,
             object_reach_radius=0.01,
