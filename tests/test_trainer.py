@@ -206,6 +206,7 @@ def test_episode_bookkeeping_of_one_env_step():
         done=jnp.array([0.0, 1.0, 1.0]),
         reward=jnp.array([0.5, 0.25, -1.0]),
         info={"redundant_fraction": jnp.array([0.0, 0.5, 1.0])},
+        metrics={},
     )
     fields, metrics = track_episodes(state, nxt)
     assert fields["env_state"] is nxt and int(fields["env_steps"]) == 33
@@ -213,6 +214,11 @@ def test_episode_bookkeeping_of_one_env_step():
     np.testing.assert_allclose(metrics["finished_return"], 2.25 + 2.0)
     assert float(metrics["finished_episodes"]) == 2.0
     np.testing.assert_allclose(metrics["redundant_fraction"], 0.5)
+    assert "finished_success" not in metrics  # only for tasks with a success flag
+    # A task with a success flag (Meta-World): the ended episodes that succeeded at some step are counted.
+    nxt.metrics = {"episode_success": jnp.array([1.0, 1.0, 0.0])}  # env 0 succeeded but has not ended
+    _, metrics = track_episodes(state, nxt)
+    assert float(metrics["finished_success"]) == 1.0
 
 
 def test_off_policy_state_keeps_the_checkpointed_field_order():
@@ -232,3 +238,28 @@ def test_off_policy_state_keeps_the_checkpointed_field_order():
         "updates",
         "episode_return",
     ]
+
+
+def test_chunk_summary_success_rate_is_over_the_ended_episodes():
+    """`summarize_chunk`: train/success_rate = succeeded / ended episodes of the chunk, only where it is counted."""
+    from types import SimpleNamespace
+
+    from mnse_jax.training.base import summarize_chunk
+
+    state = SimpleNamespace(
+        env_steps=jnp.array(60, jnp.int32), updates=jnp.array(3, jnp.int32), episode_return=jnp.zeros(2), agent={}
+    )
+    per_step = {
+        "finished_return": jnp.array([2.0, 4.0, 0.0]),
+        "finished_episodes": jnp.array([1.0, 2.0, 0.0]),
+        "redundant_fraction": jnp.array([0.1, 0.2, 0.3]),
+    }
+    summary = summarize_chunk(state, {**per_step, "finished_success": jnp.array([1.0, 0.0, 0.0])})
+    np.testing.assert_allclose(summary["train/success_rate"], 1.0 / 3.0, rtol=1e-6)
+    np.testing.assert_allclose(summary["train/episode_return"], 2.0, rtol=1e-6)
+    assert "finished_success" not in summary and not bool(summary["nonfinite/train/success_rate"])
+    assert "train/success_rate" not in summarize_chunk(state, dict(per_step))
+    # A chunk in which no episode ended has no success rate (NaN, written as null), and that is not a divergence.
+    none_ended = {k: jnp.zeros(3) for k in per_step} | {"finished_success": jnp.zeros(3)}
+    summary = summarize_chunk(state, none_ended)
+    assert np.isnan(summary["train/success_rate"]) and not bool(summary["nonfinite/train/success_rate"])

@@ -2,14 +2,15 @@
 
 In the program, `finite_report(summary, state)` adds one boolean flag `nonfinite/<name>` per checked quantity to a
 chunk's summary (the chunk's `summarize_chunk` calls it): every floating metric of the chunk (losses, alpha,
-entropy, ...), the return over the episodes that finished in it (not flagged when no episode finished), the return
+entropy, ...), the return and success rate over the episodes that finished in it (not flagged when no episode
+finished), the return
 of each environment's running episode, and every floating leaf of the agent's state (parameters, target networks,
 optimizer states), grouped by the agent state's top-level field as `params/<field>`. The flags travel with the
 metrics the host already fetches, so the check costs no extra transfer and no host round trip per update.
 
 On the host, `mark(record, seeds)` pops the flags, writes the diverged quantities' names as `nonfinite` into the
-metrics row, writes non-finite values as the strings "nan", "inf", "-inf" and a return of a chunk in which no
-episode finished as null (with `train/episodes` 0), and returns the diverged seeds; `stop_if_diverged` turns them
+metrics row, writes non-finite values as the strings "nan", "inf", "-inf" and a return or success rate of a chunk
+in which no episode finished as null (with `train/episodes` 0), and returns the diverged seeds; `stop_if_diverged` turns them
 into one `Diverged` error line.
 """
 
@@ -30,6 +31,8 @@ from mnse_jax.types import Metrics
 
 FLAG = "nonfinite/"
 RETURN, EPISODES = "train/episode_return", "train/episodes"
+PER_EPISODE = (RETURN, "train/success_rate")
+"""Means over the episodes that finished in a chunk: NaN (shown as null) when none finished, not a divergence."""
 
 
 def _all_finite(leaves: list[jax.Array]) -> jax.Array:
@@ -44,10 +47,11 @@ def finite_report(summary: Metrics, state: Any) -> Metrics:
     """
     flags: Metrics = {}
     for name, value in summary.items():
-        if name != RETURN and jnp.issubdtype(value.dtype, jnp.inexact):
+        if name not in PER_EPISODE and jnp.issubdtype(value.dtype, jnp.inexact):
             flags[FLAG + name] = ~_all_finite([value])
-    if RETURN in summary:  # NaN without a finished episode is "no episode", not divergence
-        flags[FLAG + RETURN] = (summary[EPISODES] > 0) & ~jnp.isfinite(summary[RETURN])
+    for name in PER_EPISODE:  # NaN without a finished episode is "no episode", not divergence
+        if name in summary:
+            flags[FLAG + name] = (summary[EPISODES] > 0) & ~jnp.isfinite(summary[name])
     flags[FLAG + "train/running_return"] = ~_all_finite([state.episode_return])
     agent = state.agent
     if dataclasses.is_dataclass(agent):
@@ -83,7 +87,9 @@ def mark(record: dict[str, Any], seeds: int) -> dict[int, list[str]]:
         if key.startswith("eval/"):
             for seed in np.flatnonzero(~np.isfinite(values)):
                 bad.setdefault(int(seed), []).append(key)
-        shown = [None if key == RETURN and n == 0 else _text(float(v)) for v, n in zip(values, episodes, strict=True)]
+        shown = [
+            None if key in PER_EPISODE and n == 0 else _text(float(v)) for v, n in zip(values, episodes, strict=True)
+        ]
         record[key] = shown[0] if seeds == 1 else shown
     if bad:
         names = [bad.get(s, []) for s in range(seeds)]
