@@ -10,8 +10,8 @@ metrics the host already fetches, so the check costs no extra transfer and no ho
 
 On the host, `mark(record, seeds)` pops the flags, writes the diverged quantities' names as `nonfinite` into the
 metrics row, writes non-finite values as the strings "nan", "inf", "-inf" and a return or success rate of a chunk
-in which no episode finished as null (with `train/episodes` 0), and returns the diverged seeds; `stop_if_diverged` turns them
-into one `Diverged` error line.
+in which no episode finished as null (with `train/episodes` 0), and returns the diverged seeds; `stop_if_diverged`
+turns them into one `Diverged` error line.
 """
 
 from __future__ import annotations
