@@ -85,6 +85,23 @@ def test_expert_succeeds_as_in_metaworld(name: str) -> None:
     np.testing.assert_array_equal(run["episode_success"], np.maximum.accumulate(run["success"], axis=0))
 
 
+def test_env_shapes_determinism_and_jit() -> None:
+    """(39,) obs and 4 actions through the registry's stack; the same key gives the same episode bitwise; a jitted
+    step equals an unjitted one to float32 rounding."""
+    from mnse_jax.envs import make, spec
+
+    assert spec(make("pick-place", worlds=8)) == (39, 4)
+    env, key, action = env_of("pick-place"), jax.random.PRNGKey(3), jnp.array([0.3, -0.2, 0.5, 0.7])
+    reset, step = jax.jit(env.reset), jax.jit(env.step)
+    first, again = step(reset(key), action), step(reset(key), action)
+    for x, y in zip(jax.tree.leaves(first), jax.tree.leaves(again), strict=True):
+        np.testing.assert_array_equal(x, y)
+    assert not np.array_equal(reset(jax.random.PRNGKey(4)).obs, reset(key).obs)  # a new object and goal
+    unjitted = env.step(env.reset(key), action)
+    np.testing.assert_allclose(unjitted.obs, first.obs, atol=1e-6)
+    assert first.obs.shape == (39,) and first.reward.shape == () and float(first.done) == 0.0
+
+
 def test_evaluation_reports_success_rate() -> None:
     """The evaluation's success_rate: 1 for the scripted expert, 0 for a policy that never moves (pick-place)."""
     from types import SimpleNamespace
