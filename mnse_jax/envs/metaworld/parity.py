@@ -17,24 +17,35 @@ from mnse_jax.envs.metaworld.sawyer import SawyerEnv, SawyerState
 
 
 def recorded_state(env: SawyerEnv, fx: dict[str, np.ndarray], e: int, qpos: Any, qvel: Any, mocap_pos: Any) -> Any:
-    """Our pipeline state holding Meta-World's recorded physics of episode ``e``, its moved bodies and constants."""
+    """Our pipeline state holding Meta-World's recorded physics of episode ``e``, its moved bodies and constants
+    (no solver warm start, zero ctrl: what a recorded state does not say)."""
     body_pos = np.asarray(env.mj_model.body_pos, np.float64).copy()
     for i, name in enumerate(fx["meta_reset_body_names"]):
         body_pos[env.names.body(str(name))] = fx["ep_model_body_pos"][e, i]
     consts = {ours: fx[f"ep_attr_{theirs}"][e] for ours, theirs in env.task.metaworld_attrs}
-    f32 = lambda x: jnp.asarray(x, jnp.float32)
-    return SawyerState(
+    f32 = partial(jnp.asarray, dtype=jnp.float32)
+    settled = env.settled_state()
+    return settled.replace(
         qpos=f32(qpos),
         qvel=f32(qvel),
-        qacc_warmstart=jnp.zeros(env.mj_model.nv, jnp.float32),
+        qacc_warmstart=jnp.zeros_like(settled.qacc_warmstart),
         mocap_pos=f32(mocap_pos),
         mocap_quat=f32(fx["ep_mocap_quat"][e]),
-        ctrl=jnp.zeros(env.mj_model.nu, jnp.float32),
+        ctrl=jnp.zeros_like(settled.ctrl),
         body_pos=f32(body_pos),
-        prev=jnp.zeros(18, jnp.float32),
-        succeeded=jnp.zeros((), jnp.float32),
         consts={k: f32(v) for k, v in consts.items()},
     )
+
+
+def _logic(env: SawyerEnv):
+    """``(state, action) -> (obs, reward, info)`` of the step outcome at a recorded state, jitted."""
+
+    @jax.jit
+    def logic(state: SawyerState, action: jax.Array) -> tuple[jax.Array, jax.Array, dict[str, jax.Array]]:
+        _, obs, reward, info = env.outcome(env.kinematics(state), state, action)
+        return obs, reward, info
+
+    return logic
 
 
 def reset_gap(env: SawyerEnv, fx: dict[str, np.ndarray]) -> dict[str, float]:
@@ -54,14 +65,7 @@ def reset_gap(env: SawyerEnv, fx: dict[str, np.ndarray]) -> dict[str, float]:
 def logic_gap(env: SawyerEnv, fx: dict[str, np.ndarray]) -> dict[str, float]:
     """From each of Meta-World's recorded states: the largest gap of our obs, reward and every info value (relative
     to max(1, |Meta-World's value|) for reward and info)."""
-
-    @jax.jit
-    def logic(state: SawyerState, action: jax.Array) -> tuple[jax.Array, jax.Array, dict[str, jax.Array]]:
-        d = env.kinematics(state)
-        obs = env.observe(env.current(d), state.prev, state.consts["target_pos"])
-        reward, info = env.task.reward(env, d, obs, action, state.consts)
-        return obs, reward, info
-
+    logic = _logic(env)
     gaps: dict[str, float] = {"obs": 0.0, "reward": 0.0}
     n_episodes, n_steps = fx["step_reward"].shape
     for e in range(n_episodes):
@@ -81,27 +85,21 @@ def expert_logic_gap(env: SawyerEnv, fx: dict[str, np.ndarray]) -> dict[str, flo
     """Along Meta-World's two recorded 500-step expert episodes (grasps, lifts, successes: branches that random
     actions never reach): the largest gap of our obs, reward (relative to max(1, |reward|)) and success flag, from
     each recorded state after the first. The episode constants are ours (the reset from the same random vector)."""
-
-    @jax.jit
-    def logic(state: SawyerState, action: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-        d = env.kinematics(state)
-        obs = env.observe(env.current(d), state.prev, state.consts["target_pos"])
-        reward, info = env.task.reward(env, d, obs, action, state.consts)
-        return obs, reward, info["success"]
-
+    logic = _logic(env)
     gaps = {"obs": 0.0, "reward": 0.0, "success": 0.0}
     full, steps = fx["expert_full_reward"].shape
     for f in range(full):
         placed = env.task.place(env, env.settled_state(), jnp.asarray(fx["expert_rand_vec"][f], jnp.float32))
+        f32 = partial(jnp.asarray, dtype=jnp.float32)
         for t in range(1, steps):
-            f32 = partial(jnp.asarray, dtype=jnp.float32)
             state = placed.replace(
                 qpos=f32(fx["expert_full_qpos"][f, t]),
                 qvel=f32(fx["expert_full_qvel"][f, t]),
                 mocap_pos=f32(fx["expert_full_mocap_pos"][f, t]),
                 prev=f32(fx["expert_full_obs"][f, t - 1, :18]),
             )
-            obs, reward, success = logic(state, fx["expert_full_action"][f, t])
+            obs, reward, info = logic(state, fx["expert_full_action"][f, t])
+            success = info["success"]
             theirs = float(fx["expert_full_reward"][f, t])
             gaps["obs"] = max(gaps["obs"], float(np.abs(np.asarray(obs) - fx["expert_full_obs"][f, t]).max()))
             gaps["reward"] = max(gaps["reward"], abs(float(reward) - theirs) / max(1.0, abs(theirs)))

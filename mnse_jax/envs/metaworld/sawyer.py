@@ -132,16 +132,23 @@ class SawyerEnv(Env):
         fingers = d.xpos[self.names.body("rightclaw")] - d.xpos[self.names.body("leftclaw")]
         opening = jnp.clip(jnp.linalg.norm(fingers) / 0.1, 0.0, 1.0)
         pos, quat = self.task.objects(self, d)  # (3 k,), (4 k,)
-        k = pos.shape[0] // 3
-        objects = jnp.concatenate(
-            [jnp.concatenate([pos[3 * i : 3 * i + 3], quat[4 * i : 4 * i + 4]]) for i in range(k)]
-        )
+        objects = jnp.concatenate([pos.reshape(-1, 3), quat.reshape(-1, 4)], axis=1).ravel()  # (7 k,)
         objects = jnp.pad(objects, (0, 14 - objects.shape[0]))
         return jnp.concatenate([hand, opening[None], objects])
 
     def observe(self, current: jax.Array, prev: jax.Array, goal: jax.Array) -> jax.Array:
         """The clipped (39,) observation."""
         return jnp.clip(jnp.concatenate([current, prev, goal]), self.obs_low, self.obs_high)
+
+    def outcome(
+        self, d: Any, ps: SawyerState, action: jax.Array
+    ) -> tuple[jax.Array, jax.Array, jax.Array, dict[str, jax.Array]]:
+        """What a step that reached ``d`` (kinematics done) from ``ps`` with ``action`` yields: the current frame
+        (18,), the observation (39,), the reward and the task's info."""
+        current = self.current(d)
+        obs = self.observe(current, ps.prev, ps.consts["target_pos"])
+        reward, info = self.task.reward(self, d, obs, action, ps.consts)
+        return current, obs, reward, info
 
     # --- Env -----------------------------------------------------------------------------------------------------
 
@@ -204,10 +211,7 @@ class SawyerEnv(Env):
         m, d = self.model(ps), self.data(ps)
         for _ in range(FRAME_SKIP):
             d = mjx.step(m, d)
-        d = mjx.kinematics(m, d)
-        current = self.current(d)
-        obs = self.observe(current, ps.prev, ps.consts["target_pos"])
-        reward, info = self.task.reward(self, d, obs, action, ps.consts)
+        current, obs, reward, info = self.outcome(mjx.kinematics(m, d), ps, action)
         succeeded = jnp.maximum(ps.succeeded, info["success"])
         ps = ps.replace(qpos=d.qpos, qvel=d.qvel, qacc_warmstart=d.qacc_warmstart, prev=current, succeeded=succeeded)
         metrics = {**state.metrics, "success": info["success"], "episode_success": succeeded}

@@ -7,6 +7,7 @@ from typing import Any
 
 import jax
 import jax.numpy as jnp
+import mujoco
 import numpy as np
 
 from mnse_jax.envs.metaworld.rewards import gripper_caging_reward
@@ -103,9 +104,14 @@ def snap_x_to_hand(obj: jax.Array, hand: jax.Array, half_length: float) -> jax.A
     return obj.at[0].set(jnp.where(jnp.abs(obj[0] - hand[0]) < half_length, hand[0], obj[0]))
 
 
-def set_free_joint_pos(env: Any, state: Any, joint: str, pos: jax.Array) -> Any:
-    """``_set_obj_xyz`` generalized: the free joint's position set, its 6 velocities zeroed (quaternion kept)."""
-    qadr, vadr = env.names.joint_qpos(joint), env.names.joint_dof(joint)
+def set_free_joint_pos(env: Any, state: Any, body: str, pos: jax.Array) -> Any:
+    """``_set_obj_xyz`` generalized: the free joint of ``body`` (named or not) at ``pos``, its 6 velocities zeroed
+    and its quaternion kept (Meta-World hard-codes qpos[9:12] / qvel[9:15], this joint's addresses)."""
+    model = env.mj_model
+    joint = int(model.body_jntadr[env.names.body(body)])
+    if joint < 0 or model.jnt_type[joint] != mujoco.mjtJoint.mjJNT_FREE:
+        raise ValueError(f"body {body!r} has no free joint")
+    qadr, vadr = int(model.jnt_qposadr[joint]), int(model.jnt_dofadr[joint])
     qpos = state.qpos.at[qadr : qadr + 3].set(pos)
     qvel = state.qvel.at[vadr : vadr + 6].set(0.0)
     return state.replace(qpos=qpos, qvel=qvel)

@@ -32,7 +32,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mnse_jax.envs.metaworld.rewards import tolerance
-from mnse_jax.envs.metaworld.task import Task, arm_caging_reward, move, snap_x_to_hand
+from mnse_jax.envs.metaworld.task import Task, arm_caging_reward, move, set_free_joint_pos, snap_x_to_hand
 
 WRENCH_HANDLE_LENGTH = 0.02
 PEG_BELOW_GOAL = (0.0, 0.0, 0.05)
@@ -62,16 +62,6 @@ def reward_pos(wrench_center: jax.Array, target: jax.Array) -> tuple[jax.Array, 
     return 0.1 * lifted.astype(jnp.float32) + 0.9 * placed, success
 
 
-def set_nut_pos(env: Any, state: Any, pos: jax.Array) -> Any:
-    """``_set_obj_xyz``: the nut's (unnamed) free joint moved to ``pos``, its velocities zeroed (quaternion kept).
-    Meta-World hard-codes qpos[9:12] / qvel[9:15], which are this joint's addresses."""
-    joint = int(env.mj_model.body_jntadr[env.names.body("RoundNut")])
-    qadr, vadr = int(env.mj_model.jnt_qposadr[joint]), int(env.mj_model.jnt_dofadr[joint])
-    qpos = state.qpos.at[qadr : qadr + 3].set(pos)
-    qvel = state.qvel.at[vadr : vadr + 6].set(0.0)
-    return state.replace(qpos=qpos, qvel=qvel)
-
-
 class Assembly(Task):
     """Random vector: nut position (3) then goal (3); rejected where they are < 0.1 apart in x-y (never, here)."""
 
@@ -80,7 +70,7 @@ class Assembly(Task):
 
     def place(self, env: Any, state: Any, rand_vec: jax.Array) -> Any:
         obj_init_pos, target = rand_vec[:3], rand_vec[3:]
-        state = set_nut_pos(env, state, obj_init_pos)
+        state = set_free_joint_pos(env, state, "RoundNut", obj_init_pos)
         body_pos = state.body_pos.at[env.names.body("peg")].set(target - jnp.asarray(PEG_BELOW_GOAL))
         consts = {**state.consts, "obj_init_pos": obj_init_pos, "target_pos": target}
         return state.replace(body_pos=body_pos, consts=consts)

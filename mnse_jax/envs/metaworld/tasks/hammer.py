@@ -24,7 +24,7 @@ import jax
 import jax.numpy as jnp
 
 from mnse_jax.envs.metaworld.rewards import tolerance
-from mnse_jax.envs.metaworld.task import Task, arm_caging_reward, move, snap_x_to_hand
+from mnse_jax.envs.metaworld.task import Task, arm_caging_reward, move, set_free_joint_pos, snap_x_to_hand
 
 HAMMER_HANDLE_LENGTH = 0.14
 BOX_POS = (0.24, 0.85, 0.0)
@@ -35,21 +35,12 @@ NAIL_DRIVEN = 0.09
 """Success: the nail's slide joint beyond this."""
 
 
-def set_hammer_xyz(env: Any, state: Any, pos: jax.Array) -> Any:
-    """``_set_hammer_xyz``: the hammer's (unnamed) free joint at ``pos``, its 6 velocities zeroed, quaternion kept."""
-    joint = int(env.mj_model.body_jntadr[env.names.body("hammerbody")])
-    qadr, vadr = int(env.mj_model.jnt_qposadr[joint]), int(env.mj_model.jnt_dofadr[joint])  # 9 and 9, as hardcoded
-    qpos = state.qpos.at[qadr : qadr + 3].set(pos)
-    qvel = state.qvel.at[vadr : vadr + 6].set(0.0)
-    return state.replace(qpos=qpos, qvel=qvel)
-
-
 class Hammer(Task):
     """Random vector: the hammer position (3); every vector is valid."""
 
     def place(self, env: Any, state: Any, rand_vec: jax.Array) -> Any:
         body_pos = state.body_pos.at[env.names.body("box")].set(jnp.asarray(BOX_POS, state.body_pos.dtype))
-        state = set_hammer_xyz(env, state.replace(body_pos=body_pos), rand_vec)
+        state = set_free_joint_pos(env, state.replace(body_pos=body_pos), "hammerbody", rand_vec)
         target = env.kinematics(state).site_xpos[env.names.site("goal")]  # the box is static: not moved by physics
         return state.replace(consts={**state.consts, "obj_init_pos": rand_vec, "target_pos": target})
 

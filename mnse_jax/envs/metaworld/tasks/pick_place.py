@@ -21,7 +21,7 @@ class PickPlace(Task):
 
     def place(self, env: Any, state: Any, rand_vec: jax.Array) -> Any:
         obj_init_pos, target = rand_vec[:3], rand_vec[3:]
-        state = set_free_joint_pos(env, state, "objjoint", obj_init_pos)
+        state = set_free_joint_pos(env, state, "obj", obj_init_pos)
         return state.replace(consts={**state.consts, "obj_init_pos": obj_init_pos, "target_pos": target})
 
     def objects(self, env: Any, d: Any) -> tuple[jax.Array, jax.Array]:
