@@ -46,12 +46,23 @@ def _type_name(tp: Any) -> str:
     return names.get(text, text)
 
 
+def _choices(key: str) -> tuple[str, ...]:
+    """The allowed values that ``--help`` appends to a key's text, read from the registries so that a new env or
+    algorithm shows up there without editing the help."""
+    if key == "env":
+        from mnse_jax.envs.registry import ENV_NAMES  # late import: envs imports brax
+
+        return ENV_NAMES
+    return {"backend": BACKENDS, "algo": algorithms.ALGO_NAMES}.get(key, ())
+
+
 def _field_lines(key: str, f: dataclasses.Field) -> list[str]:
     default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
     shown = "null" if default is None else (list(default) if isinstance(default, tuple) else default)
     head = f"  {key}={shown}"
-    choices = f": {', '.join(BACKENDS)}" if key == "backend" else ""
-    wrapped = textwrap.wrap(f"{f.metadata['help']}{choices} [{_type_name(f.type)}]", 70)
+    names = _choices(key)
+    choices = f": {', '.join(names)}" if names else ""
+    wrapped = textwrap.wrap(f"{f.metadata['help']}{choices} [{_type_name(f.type)}]", 70, break_on_hyphens=False)
     if len(head) >= 33:  # a long default gets its own line instead of running into the text
         return [head, *(f"{'':<34}{w}" for w in wrapped)]
     return [f"{head:<34}{wrapped[0]}", *(f"{'':<34}{w}" for w in wrapped[1:])]

@@ -51,7 +51,7 @@ class TrainConfig:
     """Everything a training run depends on; `TrainConfig.from_preset(name, **overrides)` builds one."""
 
     # --- environment
-    env: str = _f("pointmass", "environment: ant, halfcheetah, hopper, walker2d, humanoid, pointmass, onestep")
+    env: str = _f("pointmass", "environment (the Meta-World tasks need the metaworld extra)")
     actuator: str = _f("default", "actuator nonlinearity: default (paper table 2), none, saturation, deadzone")
     eap: float = _f(1.0, "effective action proportion of the actuator, in (0, 1]; 1 = no nonlinearity")
     eaps: tuple[float, ...] | None = _f(
@@ -70,7 +70,7 @@ class TrainConfig:
         "action before the actuator; same dynamics)",
     )
     # --- run
-    algo: str = _f("mnse", "algorithm: mnse, sac, td3, noveld, minred, ppo")
+    algo: str = _f("mnse", "algorithm")
     preset: str = _f("fast", "hyper-parameter preset applied before the other keys: " + ", ".join(PRESETS))
     seed: int = _f(0, "random seed of the first run; run i of `seeds` uses seed + i")
     seeds: int = _f(1, "independent seeds trained together in one program (vmapped)")

@@ -20,9 +20,11 @@ import numpy as np
 import orbax.checkpoint as ocp
 import pytest
 
+from mnse_jax.algorithms import ALGO_NAMES
 from mnse_jax.checkpoint import Checkpointer
 from mnse_jax.cli import help_text, parse_args
 from mnse_jax.config import ConfigError, TrainConfig
+from mnse_jax.envs.registry import ENV_NAMES
 from mnse_jax.metrics import read_metrics
 from mnse_jax.train import main
 from mnse_jax.training import guard, make_trainer
@@ -220,4 +222,7 @@ def test_small_command_line_items():
     lines = help_text().splitlines()
     head = next(i for i, line in enumerate(lines) if line.startswith("  compile_cache="))
     assert lines[head].strip() == "compile_cache=~/.cache/mnse_jax/xla" and lines[head + 1].startswith(" " * 34)
-    assert "mjx, generalized, positional, spring" in " ".join(help_text().split())
+    text = " ".join(help_text().split())
+    assert "mjx, generalized, positional, spring" in text
+    assert f"environment (the Meta-World tasks need the metaworld extra): {', '.join(ENV_NAMES)} [string]" in text
+    assert f"algorithm: {', '.join(ALGO_NAMES)} [string]" in text
