@@ -77,7 +77,7 @@ def test_entry_defaults_match_make_and_today() -> None:
         **{"pointmass": None, "onestep": None},
         **dict.fromkeys(registry.METAWORLD_ENVS),
     }
-    meta = {n: (e.actuator, e.paper_eap) for n, e in ENVS.items() if e.sized}
+    meta = {n: (e.actuator, e.paper_eap) for n, e in ENVS.items() if e.extra == "metaworld"}
     assert meta == {
         "pick-place": ("saturation", 0.4),
         "hammer": ("saturation", 0.4),
@@ -133,7 +133,9 @@ def test_resolve_actuator() -> None:
     [dict(actuator="dead"), dict(paper_eap=0.0), dict(paper_eap=1.5), dict(solver=(0, 4)), dict(episode_length=0)],
 )
 def test_env_spec_rejects_bad_data(bad: dict) -> None:
-    fields = dict(name="toy", factory=lambda backend: OneStep(), actuator="none", paper_eap=None, solver=None)
+    fields = dict(
+        name="toy", factory=lambda backend, worlds=None: OneStep(), actuator="none", paper_eap=None, solver=None
+    )
     with pytest.raises(ValueError):
         EnvSpec(**{**fields, **bad})
     with pytest.raises(dataclasses.FrozenInstanceError):

@@ -42,8 +42,9 @@ class EnvSpec:
     """What ``make`` and the configuration need to know about one environment."""
 
     name: str
-    factory: Callable[[str], Env]
-    """``backend -> Env``: the bare env (called by ``make`` only; toy envs ignore the backend)."""
+    factory: Callable[[str, int | None], Env]
+    """``(backend, worlds) -> Env``: the bare env (called by ``make`` only). ``worlds`` is the most envs one call
+    steps together (``make``'s ``worlds``; only Meta-World's contact buffer reads it); toy envs ignore both."""
     actuator: str
     """Default actuator kind (``actuator="default"``), paper table 2."""
     paper_eap: float | None
@@ -55,8 +56,8 @@ class EnvSpec:
     """Time limit in env steps: what ``make`` and the configuration use when their ``episode_length`` is None."""
     fresh_reset: bool = False
     """``fresh_reset=None`` picks this: re-sample the initial state on auto-reset instead of replaying the first."""
-    sized: bool = False
-    """The factory also takes ``worlds``: how many envs one call may step together (``make``'s ``worlds``)."""
+    extra: str | None = None
+    """The optional dependencies the env needs, as ``pip install -e ".[extra]"`` names them; None: none."""
 
     def __post_init__(self) -> None:
         if self.actuator not in ACTUATORS:
@@ -73,8 +74,8 @@ class EnvSpec:
         return self.solver is not None
 
 
-def _brax(name: str, backend: str) -> Env:
-    """Brax's env ``name`` on ``backend``."""
+def _brax(name: str, backend: str, worlds: int | None = None) -> Env:
+    """Brax's env ``name`` on ``backend`` (``worlds`` is not used: MJX's JAX backend sizes nothing per call)."""
     if backend not in BACKENDS:
         raise ValueError(f"backend={backend!r} is not one of {BACKENDS}")
     return brax.envs.get_environment(name, backend=backend)
@@ -105,7 +106,7 @@ def _metaworld(name: str, actuator: str) -> EnvSpec:
 
         return make_sawyer(name, **({} if worlds is None else {"max_worlds": worlds}))
 
-    return EnvSpec(name, factory, actuator, 0.4, None, episode_length=500, fresh_reset=True, sized=True)
+    return EnvSpec(name, factory, actuator, 0.4, None, episode_length=500, fresh_reset=True, extra="metaworld")
 
 
 ENVS: dict[str, EnvSpec] = register(
@@ -118,15 +119,15 @@ ENVS: dict[str, EnvSpec] = register(
     _physics("humanoid", "deadzone", 0.2, (1, 4)),
     # Fresh resets re-sample the goal on every auto-reset (cheap; a cached first state would give each env one
     # fixed goal for the whole run).
-    EnvSpec("pointmass", lambda backend: PointMass(), "deadzone", None, None, fresh_reset=True),
-    EnvSpec("onestep", lambda backend: OneStep(), "none", None, None),
+    EnvSpec("pointmass", lambda backend, worlds=None: PointMass(), "deadzone", None, None, fresh_reset=True),
+    EnvSpec("onestep", lambda backend, worlds=None: OneStep(), "none", None, None),
     # Meta-World v3 (paper table 2: saturation for pick-place and hammer, dead zone for door-open and assembly).
     _metaworld("pick-place", "saturation"),
     _metaworld("hammer", "saturation"),
     _metaworld("door-open", "deadzone"),
     _metaworld("assembly", "deadzone"),
 )
-METAWORLD_ENVS: tuple[str, ...] = tuple(n for n, s in ENVS.items() if s.sized)
+METAWORLD_ENVS: tuple[str, ...] = tuple(n for n, s in ENVS.items() if s.extra == "metaworld")
 ENV_NAMES: tuple[str, ...] = tuple(ENVS)
 PHYSICS_ENVS: tuple[str, ...] = tuple(n for n, s in ENVS.items() if s.physics)
 # Read-only views of the entries, kept under their old names.
@@ -246,7 +247,7 @@ def _make_base(
             f"solver_iterations={solver_iterations!r}, ls_iterations={ls_iterations!r}: {entry.name} takes no "
             f"solver options; pass None (they apply to {PHYSICS_ENVS})"
         )
-    env = entry.factory(backend, worlds) if entry.sized else entry.factory(backend)
+    env = entry.factory(backend, worlds)
     overrides = {}
     if solver_iterations is not None:
         overrides["opt.iterations"] = int(solver_iterations)
