@@ -11,10 +11,9 @@ success rate per seed and the training success rate). Extra `key=value` argument
 
 from __future__ import annotations
 
-import argparse
 from pathlib import Path
 
-from experiments.mnse_saturation import METHODS, train_config
+from experiments.mnse_saturation import METHODS, config_cli
 
 SETTINGS = {"pick-place": ("pick-place", "saturation"), "door-open": ("door-open", "deadzone")}
 CONFIGS = {f"{s}_{m}": (s, m) for s in SETTINGS for m in ("sac", "mnse")}
@@ -36,18 +35,7 @@ def config_args(name: str, seeds: int, steps: int) -> list[str]:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", type=Path, default=Path("results/metaworld"))
-    parser.add_argument("--config", choices=sorted(CONFIGS))
-    parser.add_argument("--list", action="store_true", help="print the configuration names and exit")
-    parser.add_argument("--seeds", type=int, default=5)
-    parser.add_argument("--steps", type=int, default=1_000_000)
-    parser.add_argument("overrides", nargs="*", help="extra key=value TrainConfig overrides")
-    args = parser.parse_args()
-    if args.list or args.config is None:
-        print("\n".join(sorted(CONFIGS)))
-        return
-    train_config(args.config, [*config_args(args.config, args.seeds, args.steps), *args.overrides], args.out)
+    config_cli(__doc__, Path("results/metaworld"), CONFIGS, config_args)
 
 
 if __name__ == "__main__":

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import json
+from collections.abc import Callable, Mapping
 from pathlib import Path
 
 import numpy as np
@@ -61,20 +62,34 @@ def extra_metrics(run_dir: Path) -> dict:
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--out", type=Path, default=Path("results/mnse_saturation"))
-    parser.add_argument("--config", choices=sorted(CONFIGS))
+    config_cli(__doc__, Path("results/mnse_saturation"), CONFIGS, config_args, env_option=True)
+
+
+def config_cli(
+    doc: str | None,
+    default_out: Path,
+    configs: Mapping[str, object],
+    make_args: Callable[..., list[str]],
+    env_option: bool = False,
+) -> None:
+    """The command line of a one-configuration-per-process experiment: ``--config NAME`` trains ``make_args(name,
+    seeds, steps[, env])`` plus the extra ``key=value`` overrides into ``--out/NAME``; ``--list`` (or no
+    ``--config``) prints the names. ``env_option`` adds ``--env`` (replace the configuration's env)."""
+    parser = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--out", type=Path, default=default_out)
+    parser.add_argument("--config", choices=sorted(configs))
     parser.add_argument("--list", action="store_true", help="print the configuration names and exit")
     parser.add_argument("--seeds", type=int, default=5)
     parser.add_argument("--steps", type=int, default=1_000_000)
-    parser.add_argument("--env", default=None, help="replace the configuration's env (pointmass: a smoke test)")
+    if env_option:
+        parser.add_argument("--env", default=None, help="replace the configuration's env (pointmass: a smoke test)")
     parser.add_argument("overrides", nargs="*", help="extra key=value TrainConfig overrides")
     args = parser.parse_args()
     if args.list or args.config is None:
-        print("\n".join(sorted(CONFIGS)))
+        print("\n".join(sorted(configs)))
         return
-    keys = [*config_args(args.config, args.seeds, args.steps, args.env), *args.overrides]
-    train_config(args.config, keys, args.out)
+    env = (args.env,) if env_option else ()
+    train_config(args.config, [*make_args(args.config, args.seeds, args.steps, *env), *args.overrides], args.out)
 
 
 def train_config(name: str, keys: list[str], out: Path) -> None:

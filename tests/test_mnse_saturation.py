@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from experiments import mnse_saturation
+from experiments import metaworld, mnse_saturation
 
 ROOT = Path(__file__).resolve().parents[1]  # where `python -m experiments.x` finds the packages
 
@@ -20,6 +20,16 @@ def test_configurations_cover_the_grid():
     args = mnse_saturation.config_args("ant_u_mnse_paper", seeds=5, steps=1_000_000)
     assert {"env=ant", "eap=0.4", "ctrl_cost_on=u", "seeds=5", "mnse.theta_estimator=paper"} <= set(args)
     assert "ctrl_cost_on=y" in mnse_saturation.config_args("halfcheetah_y_sac", seeds=1, steps=10)
+
+
+def test_metaworld_configurations_and_list():
+    """experiments.metaworld: pick-place behind saturation, door-open behind a dead zone, SAC and MNSE; `--list`
+    prints the names through the shared command line."""
+    assert sorted(metaworld.CONFIGS) == ["door-open_mnse", "door-open_sac", "pick-place_mnse", "pick-place_sac"]
+    args = set(metaworld.config_args("door-open_mnse", seeds=5, steps=1_000_000))
+    assert {"env=door-open", "actuator=deadzone", "eap=0.4", "seeds=5", "mnse.theta_estimator=model"} <= args
+    proc = subprocess.run([sys.executable, "-m", "experiments.metaworld", "--list"], cwd=ROOT, capture_output=True)
+    assert proc.returncode == 0 and proc.stdout.decode().split() == sorted(metaworld.CONFIGS)
 
 
 @pytest.mark.slow
