@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from experiments.mnse_saturation import METHODS, config_cli
+from experiments.mnse_saturation import config_cli, run_keys
 
 SETTINGS = {"pick-place": ("pick-place", "saturation"), "door-open": ("door-open", "deadzone")}
 CONFIGS = {f"{s}_{m}": (s, m) for s in SETTINGS for m in ("sac", "mnse")}
@@ -23,15 +23,7 @@ def config_args(name: str, seeds: int, steps: int) -> list[str]:
     """The `key=value` arguments of configuration `name`."""
     setting, method = CONFIGS[name]
     env, actuator = SETTINGS[setting]
-    return [
-        f"env={env}",
-        f"actuator={actuator}",
-        "eap=0.4",
-        f"seeds={seeds}",
-        f"total_steps={steps}",
-        f"checkpoint_every={10 * steps}",
-        *METHODS[method],
-    ]
+    return run_keys(env, actuator, method, seeds, steps)
 
 
 def main() -> None:

@@ -36,11 +36,17 @@ def config_args(name: str, seeds: int, steps: int, env: str | None = None) -> li
     """The `key=value` arguments of configuration `name` (`env` replaces its environment, for a smoke test)."""
     setting, method = CONFIGS[name]
     env_name, cost_on = SETTINGS[setting]
+    return run_keys(env or env_name, "saturation", method, seeds, steps, f"ctrl_cost_on={cost_on}")
+
+
+def run_keys(env: str, actuator: str, method: str, seeds: int, steps: int, *extra: str) -> list[str]:
+    """One configuration's `key=value` list: `env` behind `actuator` at eap 0.4, the `extra` keys, `seeds` vmapped
+    seeds of `steps` env steps (a checkpoint only at the end) and the keys of `method` (a name of METHODS)."""
     return [
-        f"env={env or env_name}",
-        "actuator=saturation",
+        f"env={env}",
+        f"actuator={actuator}",
         "eap=0.4",
-        f"ctrl_cost_on={cost_on}",
+        *extra,
         f"seeds={seeds}",
         f"total_steps={steps}",
         f"checkpoint_every={10 * steps}",

@@ -3,10 +3,10 @@
 In the program, `finite_report(summary, state)` adds one boolean flag `nonfinite/<name>` per checked quantity to a
 chunk's summary (the chunk's `summarize_chunk` calls it): every floating metric of the chunk (losses, alpha,
 entropy, ...), the return and success rate over the episodes that finished in it (not flagged when no episode
-finished), the return
-of each environment's running episode, and every floating leaf of the agent's state (parameters, target networks,
-optimizer states), grouped by the agent state's top-level field as `params/<field>`. The flags travel with the
-metrics the host already fetches, so the check costs no extra transfer and no host round trip per update.
+finished), the return of each environment's running episode, and every floating leaf of the agent's state
+(parameters, target networks, optimizer states), grouped by the agent state's top-level field as `params/<field>`.
+The flags travel with the metrics the host already fetches, so the check costs no extra transfer and no host
+round trip per update.
 
 On the host, `mark(record, seeds)` pops the flags, writes the diverged quantities' names as `nonfinite` into the
 metrics row, writes non-finite values as the strings "nan", "inf", "-inf" and a return or success rate of a chunk

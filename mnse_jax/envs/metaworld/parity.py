@@ -88,9 +88,9 @@ def expert_logic_gap(env: SawyerEnv, fx: dict[str, np.ndarray]) -> dict[str, flo
     logic = _logic(env)
     gaps = {"obs": 0.0, "reward": 0.0, "success": 0.0}
     full, steps = fx["expert_full_reward"].shape
+    f32 = partial(jnp.asarray, dtype=jnp.float32)
     for f in range(full):
-        placed = env.task.place(env, env.settled_state(), jnp.asarray(fx["expert_rand_vec"][f], jnp.float32))
-        f32 = partial(jnp.asarray, dtype=jnp.float32)
+        placed = env.task.place(env, env.settled_state(), f32(fx["expert_rand_vec"][f]))
         for t in range(1, steps):
             state = placed.replace(
                 qpos=f32(fx["expert_full_qpos"][f, t]),
