@@ -3,11 +3,14 @@
     python -m experiments.mnse_saturation --out results/mnse_saturation --config ant_u_mnse
     python -m experiments.mnse_saturation --list
 
-Configurations `<env>_<ctrl_cost_on>_<method>`: env ant or halfcheetah (saturation, eap 0.4), ctrl_cost_on y or u,
-method sac, mnse (the default estimator, `model`) or mnse_paper (Eq. 13). Each call trains one configuration into
-`--out/<config>/` (metrics.jsonl streams chunk by chunk, so a killed job keeps its finished chunks) and merges its
-summary into `--out/summary.json`: final evaluation returns per seed with a 95 % bootstrap interval, evaluation
-episode lengths, the redundant share of applied actions, the slope range of the map (MNSE) and the kNN next-state
+Configurations `<setting>_<method>`: settings ant_y, ant_u, halfcheetah_y (saturation at eap 0.4, the control cost on
+y or u) and hopper_dz (dead zone at eap 0.4); methods sac, sac_oracle (SAC through the fixed map onto the actuator's
+effective range), mnse (the gap alone through the forward model), mnse_paper (Eq. 13), mnse_joint (Eq. 9: theta on
+Q + alpha * gap, applied-action entropy), mnse_joint_inner (the same, inner-policy entropy) and mnse_frozen (theta
+held at the identity). Each call trains one configuration into `--out/<config>/` (metrics.jsonl streams chunk by
+chunk, so a killed job keeps its finished chunks) and merges its summary into `--out/summary.json`: final evaluation
+returns per seed with a 95 % bootstrap interval, evaluation episode lengths, the redundant share of applied actions,
+the slope range of the map (MNSE), alpha, the entropies, q_mean (training, last chunk) and the kNN next-state
 entropy. Extra `key=value` arguments go to the TrainConfig (e.g. `total_steps=20000` for a smoke test).
 """
 
@@ -25,27 +28,37 @@ from mnse_jax.metrics import read_metrics
 
 METHODS = {
     "sac": ["algo=sac"],
-    "mnse": ["algo=mnse", "mnse.theta_estimator=model"],
-    "mnse_paper": ["algo=mnse", "mnse.theta_estimator=paper"],
+    "sac_oracle": ["algo=sac", "oracle_map=true"],  # the fixed map onto the effective range: the ceiling
+    "mnse": ["algo=mnse", "mnse.theta_estimator=model", "mnse.objective=paper"],  # the gap alone (Algorithm 1)
+    "mnse_paper": ["algo=mnse", "mnse.theta_estimator=paper", "mnse.objective=paper"],  # Eq. 13
+    "mnse_joint": ["algo=mnse", "mnse.theta_estimator=model", "mnse.objective=joint", "mnse.entropy=applied"],
+    "mnse_joint_inner": ["algo=mnse", "mnse.theta_estimator=model", "mnse.objective=joint", "mnse.entropy=inner"],
+    "mnse_frozen": ["algo=mnse", "mnse.theta_lr=0"],  # theta stays the identity: must match SAC
 }
-SETTINGS = {"ant_y": ("ant", "y"), "ant_u": ("ant", "u"), "halfcheetah_y": ("halfcheetah", "y")}
+# setting -> (env, ctrl_cost_on, actuator, eap)
+SETTINGS = {
+    "ant_y": ("ant", "y", "saturation", 0.4),
+    "ant_u": ("ant", "u", "saturation", 0.4),
+    "halfcheetah_y": ("halfcheetah", "y", "saturation", 0.4),
+    "hopper_dz": ("hopper", "y", "deadzone", 0.4),  # paper table 2's dead zone, at the EAP of the other rows
+}
 CONFIGS = {f"{s}_{m}": (s, m) for s in SETTINGS for m in METHODS}
 
 
 def config_args(name: str, seeds: int, steps: int, env: str | None = None) -> list[str]:
     """The `key=value` arguments of configuration `name` (`env` replaces its environment, for a smoke test)."""
     setting, method = CONFIGS[name]
-    env_name, cost_on = SETTINGS[setting]
-    return run_keys(env or env_name, "saturation", method, seeds, steps, f"ctrl_cost_on={cost_on}")
+    env_name, cost_on, actuator, eap = SETTINGS[setting]
+    return run_keys(env or env_name, actuator, method, seeds, steps, f"ctrl_cost_on={cost_on}", eap=eap)
 
 
-def run_keys(env: str, actuator: str, method: str, seeds: int, steps: int, *extra: str) -> list[str]:
-    """One configuration's `key=value` list: `env` behind `actuator` at eap 0.4, the `extra` keys, `seeds` vmapped
+def run_keys(env: str, actuator: str, method: str, seeds: int, steps: int, *extra: str, eap: float = 0.4) -> list[str]:
+    """One configuration's `key=value` list: `env` behind `actuator` at `eap`, the `extra` keys, `seeds` vmapped
     seeds of `steps` env steps (a checkpoint only at the end) and the keys of `method` (a name of METHODS)."""
     return [
         f"env={env}",
         f"actuator={actuator}",
-        "eap=0.4",
+        f"eap={eap}",
         *extra,
         f"seeds={seeds}",
         f"total_steps={steps}",
@@ -59,7 +72,18 @@ def extra_metrics(run_dir: Path) -> dict:
     rate where logged."""
     records = read_metrics(run_dir / "metrics.jsonl")
     last = lambda key: next((r[key] for r in reversed(records) if key in r), None)
-    keys = ("eval/episode_length", "slope_min", "slope_max", "redundant_fraction", "train/success_rate")
+    keys = (
+        "eval/episode_length",
+        "slope_min",
+        "slope_max",
+        "redundant_fraction",
+        "inner_redundant_fraction",
+        "train/success_rate",
+        "alpha",
+        "entropy",
+        "applied_entropy",
+        "q_mean",
+    )
     out = {key: last(key) for key in keys}
     lengths = out["eval/episode_length"]
     if lengths is not None:

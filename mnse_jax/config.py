@@ -69,6 +69,7 @@ class TrainConfig:
         "where the env's control cost is charged: y (the actuator output, as the env sees it) or u (the policy's "
         "action before the actuator; same dynamics)",
     )
+    oracle_map: bool = _f(False, "a fixed map of the action range onto the actuator's effective one (a ceiling)")
     # --- run
     algo: str = _f("mnse", "algorithm")
     preset: str = _f("fast", "hyper-parameter preset applied before the other keys: " + ", ".join(PRESETS))

@@ -51,7 +51,7 @@ def follow_env(values: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any
 def validate(c: TrainConfig) -> None:
     """Raise ConfigError (one line) for the first value outside what is allowed; ``episode_length=None`` becomes the
     env's time limit."""
-    from mnse_jax.envs import ACTUATORS, ENV_NAMES  # late import: envs imports brax
+    from mnse_jax.envs import ACTUATORS, ENV_NAMES, resolve_actuator  # late import: envs imports brax
 
     allowed("env", c.env, ENV_NAMES)
     allowed("actuator", c.actuator, ("default", *ACTUATORS))
@@ -59,6 +59,8 @@ def validate(c: TrainConfig) -> None:
     allowed("backend", c.backend, BACKENDS)
     allowed("activation", c.activation, ACTIVATIONS)
     allowed("ctrl_cost_on", c.ctrl_cost_on, ("y", "u"))
+    if c.oracle_map and resolve_actuator(c.env, c.actuator) == "none":
+        raise ConfigError("oracle_map=True needs an actuator nonlinearity; allowed: actuator=saturation or deadzone")
     allowed("preset", c.preset, tuple(PRESETS))
     allowed("distributed", c.distributed, ("auto", "off"))
     if c.devices is not None and (isinstance(c.devices, bool) or not isinstance(c.devices, int) or c.devices < 1):

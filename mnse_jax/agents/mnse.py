@@ -2,14 +2,18 @@
 inverse dynamics model p_inv(e | s, s') fit by maximum likelihood.
 
 Each update step, on one minibatch (Algorithm 1, lines 8-10):
-1. re-invert the stored environment actions with the current map, e_t = f^{-1}(a_t; theta), and take one
-   maximum-likelihood step of p_inv on (s_t, s_t+1, e_t) (Eq. 11);
-2. take one step of theta with the updated p_inv: `mnse.theta_estimator=model` (default) is the pathwise gradient of
-   the gap term through a learned forward model g(s, a) (fit by MSE on the same minibatch first), `paper` is
-   Eq. 13, `score` the full score function;
-3. take one SAC step of the inner policy with the new theta held fixed: the critic is on the environment action
-   a (whose meaning does not change when theta moves), the actor is reparameterized through f_theta, and the
-   entropy term is the inner policy's log pi_i(e|s). With `mnse.gap_reward` the reward also gets alpha * log p_inv.
+1. one maximum-likelihood step of p_inv on (s_t, s_t+1, e_t) (Eq. 11). With `mnse.objective=paper` e_t is the
+   stored environment action re-inverted with the current map, f^{-1}(a_t; theta); with `joint` it is the inner
+   action the policy sampled (Algorithm 1, line 6), so that theta cannot gain by re-binning the same a_t;
+2. one step of theta with the updated p_inv. `paper`: the gap term alone, along `mnse.theta_estimator` (`model`:
+   pathwise through a learned forward model g(s, a), fit by MSE on the same minibatch first; `paper`: Eq. 13;
+   `score`: the full score function). `joint`: Eq. 9, Q(s, f_theta(e)) + alpha * gap, pathwise through the critic
+   and through g (`losses.mnse.joint_theta_loss`);
+3. one SAC step of the inner policy with the new theta held fixed: the critic is on the environment action a
+   (whose meaning does not change when theta moves), the actor is reparameterized through f_theta. The entropy
+   term is the inner policy's log pi_i(e|s) (`mnse.entropy=inner`, Theorem 5.1) or the applied action's
+   log pi(a|s) = log pi_i(e|s) - log|df/de| (`applied`, Eq. 8). With `mnse.gap_reward` the reward also gets
+   alpha * log p_inv.
 docs/mnse.md explains these choices.
 """
 
@@ -24,7 +28,13 @@ from mnse_jax import action_map, inverse_dynamics
 from mnse_jax.agents.sac import SACState, make_sac_parts
 from mnse_jax.config import TrainConfig
 from mnse_jax.forward_model import ForwardModel, model_loss
-from mnse_jax.losses.mnse import inverse_dynamics_loss, pathwise_theta_loss, residual_next_state, theta_loss
+from mnse_jax.losses.mnse import (
+    inverse_dynamics_loss,
+    joint_theta_loss,
+    pathwise_theta_loss,
+    residual_next_state,
+    theta_loss,
+)
 from mnse_jax.networks import ACTIVATIONS, log_prob, mode
 from mnse_jax.types import Agent, Metrics, PyTree, Transition
 from mnse_jax.update import gradient_update
@@ -101,7 +111,28 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
 
         return pathwise_theta_loss(theta, e, log_pinv_of_action, slope_floor=floor), {}
 
-    theta_step = gradient_update(model_th_loss if use_model else th_loss, theta_tx)
+    def joint_th_loss(
+        theta: jax.Array, e_policy: jax.Array, batch: Transition, sac_state: SACState, inverse: PyTree, model: PyTree
+    ) -> tuple[jax.Array, Metrics]:
+        """Eq. 9 for theta: Q through the map on the policy's sample, alpha * gap on the stored inner action."""
+        q_params, inverse, model = jax.lax.stop_gradient((sac_state.q, inverse, model))
+        e_stored = batch.extras["e"]
+
+        def q_of_action(a: jax.Array) -> jax.Array:
+            return jnp.min(sac.q_net.apply(q_params, batch.obs, a), axis=0)  # (B,)
+
+        def log_pinv_of_action(a: jax.Array) -> jax.Array:
+            s_next = residual_next_state(
+                lambda x: model_net.apply(model, batch.obs, x), a, batch.action, batch.next_obs
+            )
+            return inverse_dynamics.log_prob(inverse_net.apply(inverse, batch.obs, s_next), e_stored)  # (B,)
+
+        alpha = jnp.exp(sac_state.log_alpha)
+        return joint_theta_loss(theta, e_policy, q_of_action, e_stored, log_pinv_of_action, alpha, floor)
+
+    joint = config.mnse.objective == "joint"
+    applied = config.mnse.entropy == "applied"
+    theta_step = gradient_update(joint_th_loss if joint else model_th_loss if use_model else th_loss, theta_tx)
 
     def init(key: jax.Array) -> MNSEState:
         sac_key, inverse_key = jax.random.split(key)
@@ -133,20 +164,27 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         return action_map.forward(state.theta, e, floor), {"e": e}
 
     def update(state: MNSEState, batch: Transition, key: jax.Array) -> tuple[MNSEState, Metrics]:
-        # 1. Inverse dynamics on the inner actions under the current map (Eq. 11).
-        e = action_map.inverse(state.theta, batch.action, floor)  # (B, A)
+        # 1. Inverse dynamics (Eq. 11) on the stored inner actions (joint) or on the re-inverted ones (paper).
+        e = batch.extras["e"] if joint else action_map.inverse(state.theta, batch.action, floor)  # (B, A)
         inverse, inverse_opt, _, inv_metrics = inverse_step(
             state.inverse, state.inverse_opt, batch.obs, batch.next_obs, e
         )
-        # 2. Action map along the chosen estimator, with the updated p_inv (and forward model).
+        # 2. Action map along the chosen objective and estimator, with the updated p_inv (and forward model).
         logits = inverse_net.apply(inverse, batch.obs, batch.next_obs)  # (B, A, M)
         log_pinv = inverse_dynamics.log_prob(logits, e)  # (B,)
-        model_parts, model_metrics = {}, {}
+        model_parts, model_metrics, theta_metrics = {}, {}, {}
         if use_model:
             model, model_opt, _, model_metrics = model_step(
                 state.model, state.model_opt, batch.obs, batch.action, batch.next_obs
             )
             model_parts = {"model": model, "model_opt": model_opt}
+        if joint:
+            theta_key, key = jax.random.split(key)
+            e_policy, _ = sac.sample(state.sac.policy, batch.obs, theta_key)  # (B, A), the actor's kind of sample
+            theta, theta_opt, _, theta_metrics = theta_step(
+                state.theta, state.theta_opt, e_policy, batch, state.sac, inverse, model
+            )
+        elif use_model:
             theta, theta_opt, _, _ = theta_step(state.theta, state.theta_opt, e, batch, inverse, model)
         else:
             theta, theta_opt, _, _ = theta_step(
@@ -158,12 +196,23 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         if config.mnse.gap_reward:
             bonus = jnp.exp(state.sac.log_alpha) * log_pinv
             sac_batch = batch.replace(reward=batch.reward + jax.lax.stop_gradient(bonus))
-        sac_state, sac_metrics = sac.update(state.sac, sac_batch, key, lambda x: action_map.forward(frozen, x, floor))
+        sac_state, sac_metrics = sac.update(
+            state.sac,
+            sac_batch,
+            key,
+            lambda x: action_map.forward(frozen, x, floor),
+            lambda x: action_map.log_det_jacobian(frozen, x, floor),
+            applied,
+        )
+        log_det = sac_metrics["map_log_det"]  # E log|df/de| at the actor's sample: H(pi) = H(pi_i) + log_det
+        sac_metrics["applied_entropy"] = sac_metrics["entropy"] + (0.0 if applied else log_det)
+        sac_metrics["inner_entropy"] = sac_metrics["entropy"] - (log_det if applied else 0.0)
         k = action_map.slopes(theta, floor)  # (A, N)
         metrics = {
             **sac_metrics,
             **inv_metrics,
             **model_metrics,
+            **theta_metrics,
             "gap_term": jnp.mean(log_pinv),
             "slope_min": jnp.min(k),
             "slope_max": jnp.max(k),

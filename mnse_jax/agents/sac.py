@@ -15,7 +15,7 @@ import optax
 from flax import struct
 
 from mnse_jax.config import TrainConfig
-from mnse_jax.losses.sac import ActionFn, make_sac_losses
+from mnse_jax.losses.sac import ActionFn, LogDetFn, make_sac_losses
 from mnse_jax.networks import GaussianPolicy, TwinQ, init_actor_critic, mode, sample_and_log_prob
 from mnse_jax.types import Agent, Metrics, PyTree, Transition
 from mnse_jax.update import gradient_update, polyak
@@ -46,7 +46,7 @@ class SACParts:
     q_net: TwinQ
     init: Callable[[jax.Array], SACState]
     update: Callable[..., tuple[SACState, Metrics]]
-    """(state, batch, key, action_fn=identity) -> (state, metrics)."""
+    """(state, batch, key, action_fn=identity, log_det_fn=None, applied_entropy=False) -> (state, metrics)."""
     sample: Callable[[PyTree, jax.Array, jax.Array], tuple[jax.Array, jax.Array]]
     """(policy params, obs, key) -> (squashed sample in (-1, 1), its log density)."""
 
@@ -84,16 +84,26 @@ def make_sac_parts(config: TrainConfig, obs_size: int, act_size: int, *, soft_ta
         )
 
     def update(
-        state: SACState, batch: Transition, key: jax.Array, action_fn: ActionFn = identity
+        state: SACState,
+        batch: Transition,
+        key: jax.Array,
+        action_fn: ActionFn = identity,
+        log_det_fn: LogDetFn | None = None,
+        applied_entropy: bool = False,
     ) -> tuple[SACState, Metrics]:
-        """Critic, then actor (against the new critic), then temperature, then the Polyak target."""
+        """Critic, then actor (against the new critic), then temperature, then the Polyak target.
+
+        `log_det_fn` (the map's log |df/de|) adds the metric `map_log_det` (its mean at the actor's sample); with
+        `applied_entropy` it also turns every entropy term into the applied action's (losses/sac.py).
+        """
         critic_key, actor_key = jax.random.split(key)
         alpha = jnp.exp(state.log_alpha)
+        loss_log_det = log_det_fn if applied_entropy else None
         q, q_opt, critic_loss, critic_aux = critic_step(
-            state.q, state.q_opt, state.policy, state.target_q, alpha, batch, critic_key, action_fn
+            state.q, state.q_opt, state.policy, state.target_q, alpha, batch, critic_key, action_fn, loss_log_det
         )
         policy, policy_opt, actor_loss, actor_aux = actor_step(
-            state.policy, state.policy_opt, q, alpha, batch.obs, actor_key, action_fn
+            state.policy, state.policy_opt, q, alpha, batch.obs, actor_key, action_fn, loss_log_det
         )
         log_prob = actor_aux["log_prob"]
         log_alpha, alpha_opt, alpha_loss, _ = alpha_step(state.log_alpha, state.alpha_opt, log_prob)
@@ -114,6 +124,8 @@ def make_sac_parts(config: TrainConfig, obs_size: int, act_size: int, *, soft_ta
             "entropy": -jnp.mean(log_prob),
             "q_mean": critic_aux["q_mean"],
         }
+        if log_det_fn is not None:
+            metrics["map_log_det"] = jnp.mean(log_det_fn(actor_aux["e"]))
         return new_state, metrics
 
     def sample(policy_params: PyTree, obs: jax.Array, key: jax.Array) -> tuple[jax.Array, jax.Array]:

@@ -87,6 +87,39 @@ def apply_actuator(u: jax.Array, eap: float | jax.Array, kind: str) -> jax.Array
     return deadzone(u, eap)
 
 
+def oracle_map(e: jax.Array, eap: float | jax.Array, kind: str) -> jax.Array:
+    """The known map of the policy range [-1, 1] onto the actuator's effective inputs, so that y = e exactly.
+
+    saturation: u = eap * e (|u| <= eap, where y = u / eap); dead zone: u = sign(e) (1 - eap + eap |e|), which
+    skips the dead band |u| < 1 - eap (y = e there too); none: the identity. The ceiling that an ideal
+    redundancy-removing map can reach (an oracle baseline: `oracle_map=true`).
+    """
+    check_kind(kind)
+    e = jnp.asarray(e)
+    if kind == "none":
+        return e
+    if kind == "saturation":
+        return eap * e
+    return jnp.sign(e) * (1.0 - eap + eap * jnp.abs(e))
+
+
+class OracleMapWrapper(Wrapper):
+    """Puts ``oracle_map`` in front of the actuator stack: the env (and a control cost charged on u) sees u.
+
+    The EAP is the one the actuator acts with (``info["eap"]`` in an EAP sweep, else the constant).
+    """
+
+    def __init__(self, env: Env, kind: str, eap: float, eap_in_state: bool = False) -> None:
+        super().__init__(env)
+        check_kind(kind)
+        check_eap(eap)
+        self.kind, self.eap, self.eap_in_state = kind, eap, bool(eap_in_state)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        eap = state.info["eap"] if self.eap_in_state else self.eap
+        return self.env.step(state, oracle_map(jnp.clip(action, -1.0, 1.0), eap, self.kind))
+
+
 class ActuatorWrapper(Wrapper):
     """Applies ``apply_actuator(clip(u, -1, 1), eap, kind)`` to every action before the inner step.
 

@@ -20,7 +20,7 @@ import brax.envs
 import jax
 from brax.envs.base import Env
 
-from mnse_jax.envs.actuators import ACTUATORS, ActuatorWrapper, check_eap
+from mnse_jax.envs.actuators import ACTUATORS, ActuatorWrapper, OracleMapWrapper, check_eap
 from mnse_jax.envs.ctrl_cost import check_ctrl_cost_on, place_ctrl_cost
 from mnse_jax.envs.onestep import OneStep
 from mnse_jax.envs.pointmass import PointMass
@@ -167,6 +167,7 @@ def make(
     ctrl_cost_on: str = "y",
     eap_in_state: bool = False,
     worlds: int | None = None,
+    oracle_map: bool = False,
 ) -> Env:
     """Return AutoReset(Episode(Actuator(TracedOnce(base)))) for env ``name`` (no AutoReset if ``auto_reset=False``).
 
@@ -181,6 +182,7 @@ def make(
     "u" (the same cost on the policy action; ``envs.ctrl_cost``). ``eap_in_state``: the actuator reads its EAP
     from ``state.info["eap"]`` (set to ``eap`` at reset; a traced value, see ``ActuatorWrapper``). ``worlds``: the
     most envs one call steps together, for the Meta-World envs (it sizes Warp's contact buffer; None: 16384).
+    ``oracle_map``: put ``actuators.oracle_map`` (the policy range onto the actuator's effective inputs) in front.
     """
     entry = get(name)
     actuator = resolve_actuator(name, actuator)
@@ -211,6 +213,10 @@ def make(
             f"worlds={worlds!r} with base=...: the base env fixes the physics; leave them at their defaults"
         )
     env = place_ctrl_cost(ActuatorWrapper(base, actuator, float(eap), eap_in_state), name, base.env, ctrl_cost_on)
+    if oracle_map:
+        if actuator == "none":
+            raise ValueError(f"oracle_map=True needs an actuator nonlinearity; {name} has actuator='none'")
+        env = OracleMapWrapper(env, actuator, float(eap), eap_in_state)
     env = EpisodeWrapper(env, episode_length, action_repeat=1)
     if auto_reset:
         env = AutoResetWrapper(env, fresh_reset=fresh_reset)

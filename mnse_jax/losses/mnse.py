@@ -1,9 +1,11 @@
-"""MNSE losses: inverse dynamics MLE (Eq. 11) and surrogate losses for the action-map update (Eq. 13).
+"""MNSE losses: inverse dynamics MLE (Eq. 11) and surrogate losses for the action-map update.
 
 Every theta loss is a surrogate whose autodiff gradient is the (negated) estimator, so an optimiser that
-DESCENDS the loss ASCENDS the gap term J(theta) = E_{e~pi_i} E_{s'~P(.|s, f_theta(e))} log p_inv(e|s,s').
-The log p_inv weights are always wrapped in stop_gradient. See docs/mnse.md for which estimator is biased
-and by how much (the paper's Eq. 13 is NOT an unbiased gradient of J in general).
+DESCENDS the loss ASCENDS its objective: the gap term J(theta) = E_{e~pi_i} E_{s'~P(.|s, f_theta(e))} log p_inv(e|s,s')
+alone (`mnse.objective=paper`: Eq. 10 / Theorem 5.2), or the return and the gap together (`joint_theta_loss`,
+`mnse.objective=joint`: Eq. 9 with the map inside the policy). The log p_inv weights are always wrapped in
+stop_gradient. See docs/mnse.md for which estimator is biased and by how much (the paper's Eq. 13 is NOT an unbiased
+gradient of J in general) and for why the joint objective uses the stored inner action.
 """
 
 from __future__ import annotations
@@ -103,6 +105,38 @@ def pathwise_theta_loss(
     """
     a = action_map.forward(theta, jax.lax.stop_gradient(e), slope_floor)  # (B, act_dim)
     return -_mean(log_pinv_of_action_fn(a), weights)
+
+
+def joint_theta_loss(
+    theta: jax.Array,
+    e_policy: jax.Array,
+    q_of_action_fn: Callable[[jax.Array], jax.Array],
+    e_stored: jax.Array,
+    log_pinv_of_action_fn: Callable[[jax.Array], jax.Array],
+    alpha: jax.Array,
+    slope_floor: float = 0.0,
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """Eq. 9 for theta: -(mean Q(s, f_theta(e_policy)) + alpha * mean log p_inv(e_stored | s, s'(f_theta(e_stored)))).
+
+    Both terms are pathwise in theta with the inner actions held fixed, so theta moves the *applied* actions and
+    never the bins of e: it cannot gain by re-binning the same applied actions (docs/mnse.md, section 7).
+
+    Args:
+      theta: (act_dim, N) action-map parameters.
+      e_policy: (B, act_dim) a reparameterized sample of the current inner policy at the batch's states (the
+        actor's sample; no gradient reaches the policy here).
+      q_of_action_fn: a (B, act_dim) -> (B,) critic value min_i Q_i(s, a) at the batch's states (critic fixed).
+      e_stored: (B, act_dim) the inner actions the policy sampled when the transitions were collected (Algorithm 1,
+        line 6), with which p_inv is fit.
+      log_pinv_of_action_fn: a (B, act_dim) -> (B,) log p_inv(e_stored | s, s'(a)), differentiable in a (e.g. the
+        residual next state of a learned forward model, `residual_next_state`).
+      alpha: () SAC's temperature, the weight of the entropy term (stop_gradient is applied here).
+    Returns (loss, {"theta_q": mean Q term, "theta_gap": mean gap term}).
+    """
+    e_policy, e_stored, alpha = jax.lax.stop_gradient((e_policy, e_stored, alpha))
+    q = jnp.mean(q_of_action_fn(action_map.forward(theta, e_policy, slope_floor)))
+    gap = jnp.mean(log_pinv_of_action_fn(action_map.forward(theta, e_stored, slope_floor)))
+    return -(q + alpha * gap), {"theta_q": q, "theta_gap": gap}
 
 
 def residual_next_state(

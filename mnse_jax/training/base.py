@@ -151,6 +151,7 @@ def make_envs(config: TrainConfig, *, env: Env | None = None, eval_env: Env | No
         ctrl_cost_on=config.ctrl_cost_on,
         worlds=worlds(config),
         eap_in_state=config.eaps is not None,  # an EAP sweep: each run's EAP is a traced value of its env states
+        oracle_map=config.oracle_map,
     )
     if env is None and eval_env is None:  # one trace of the physics for both (envs.TracedOnce)
         return make_env_pair(config.env, **env_kwargs)
