@@ -2,14 +2,19 @@
 
     python -m benchmarks.update_cost --out results/update_cost            # ant sizes, batch 256, 256x256
     python -m benchmarks.update_cost --algos sac,mnse,td3 --obs 17 --act 6 --out /tmp/c
+    python -m benchmarks.update_cost --algos sac,mnse,mnse+mnse.objective=joint+mnse.entropy=applied --time-reps 200
+
+An entry `algo+key=value+...` is that algorithm with the TrainConfig overrides (labelled by the whole entry).
 
 Lowers and compiles `agent.update` (the fused update the training program runs, on a zero batch) for each
 algorithm with the given sizes and prints, per algorithm, XLA's FLOP and byte counts of the compiled program and
 their ratio to the first algorithm's. These counts fix what a compute- or bandwidth-bound update (many vmapped seeds)
 can cost at best, whatever the kernels: MNSE's second network (the inverse-dynamics model, its step and its second
-forward) is arithmetic SAC does not have. No timing; runs on any backend (the counts are the compiled program's,
-so they can differ slightly between backends). Writes `--out/update_cost.json` with its provenance (command, date,
-device, versions, commit).
+forward) is arithmetic SAC does not have. Runs on any backend (the counts are the compiled program's, so they can
+differ slightly between backends). `--time-reps N` also times N calls of each compiled update, the entries taking
+turns in rounds of 10 so that they share the machine's load, and reports the median seconds per update and its ratio
+to the first entry's (a ratio measured in one process, the only speed comparison this supports). Writes
+`--out/update_cost.json` with its provenance (command, date, device, versions, commit).
 """
 
 from __future__ import annotations
@@ -45,12 +50,50 @@ def zero_batch(config: TrainConfig, obs: int, act: int) -> Transition:
 
 def update_cost(config: TrainConfig, obs: int, act: int) -> dict[str, float]:
     """FLOPs and bytes accessed of one compiled `agent.update` (XLA's cost analysis)."""
-    agent = make_agent(config, obs, act)
-    state = agent.init(jax.random.PRNGKey(0))
-    compiled = jax.jit(agent.update).lower(state, zero_batch(config, obs, act), jax.random.PRNGKey(1)).compile()
+    compiled, _ = compiled_update(config, obs, act)
     cost = compiled.cost_analysis()
     cost = cost[0] if isinstance(cost, list) else cost
     return {"flops": float(cost["flops"]), "bytes_accessed": float(cost.get("bytes accessed", 0.0))}
+
+
+def parse_entry(entry: str) -> tuple[str, dict[str, Any]]:
+    """`algo+key=value+...` -> (algo, overrides); values are read as YAML scalars (numbers, booleans, strings)."""
+    import yaml
+
+    algo, *pairs = entry.split("+")
+    overrides = {}
+    for pair in pairs:
+        key, eq, value = pair.partition("=")
+        if not eq:
+            raise ValueError(f"--algos entry {entry!r}: {pair!r} is not key=value")
+        overrides[key] = yaml.safe_load(value)
+    return algo, overrides
+
+
+def compiled_update(config: TrainConfig, obs: int, act: int) -> tuple[Any, tuple[Any, ...]]:
+    """The compiled `agent.update` and the arguments it is called with (a zero batch)."""
+    agent = make_agent(config, obs, act)
+    args = (agent.init(jax.random.PRNGKey(0)), zero_batch(config, obs, act), jax.random.PRNGKey(1))
+    return jax.jit(agent.update).lower(*args).compile(), args
+
+
+def time_updates(programs: dict[str, tuple[Any, tuple[Any, ...]]], reps: int) -> dict[str, float]:
+    """Median seconds per call of each compiled update; the programs take turns in rounds of 10 calls."""
+    import time
+
+    import numpy as np
+
+    samples: dict[str, list[float]] = {label: [] for label in programs}
+    for fn, args in programs.values():
+        jax.block_until_ready(fn(*args))  # warm up
+    for _ in range(max(1, reps // 10)):
+        for label, (fn, args) in programs.items():
+            t0 = time.perf_counter()
+            for _ in range(10):
+                out = fn(*args)
+            jax.block_until_ready(out)
+            samples[label].append((time.perf_counter() - t0) / 10)
+    return {label: float(np.median(v)) for label, v in samples.items()}
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:
@@ -60,22 +103,36 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     parser.add_argument("--act", type=int, default=8, help="action size (ant: 8)")
     parser.add_argument("--batch", type=int, default=256)
     parser.add_argument("--hidden", default="256,256", help="hidden widths of every network")
+    parser.add_argument("--time-reps", type=int, default=0, help="also time this many calls of each update")
     parser.add_argument("--out", required=True, type=Path)
     a = parser.parse_args(argv)
     hidden = tuple(int(w) for w in a.hidden.split(","))
     algos = [x for x in a.algos.split(",") if x]
-    if not algos or any(x == "ppo" for x in algos):
+    if not algos or any(x.split("+")[0] == "ppo" for x in algos):
         parser.error(f"--algos={a.algos!r}: allowed are comma-separated off-policy algos (sac, mnse, td3, ...)")
     results: dict[str, dict[str, float]] = {}
-    for algo in algos:
-        config = TrainConfig.from_preset("fast", env="ant", algo=algo, batch_size=a.batch, **hidden_sizes(algo, hidden))
-        results[algo] = update_cost(config, a.obs, a.act)
+    programs = {}
+    for entry in algos:
+        algo, overrides = parse_entry(entry)
+        config = TrainConfig.from_preset(
+            "fast", env="ant", algo=algo, batch_size=a.batch, **hidden_sizes(algo, hidden), **overrides
+        )
+        results[entry] = update_cost(config, a.obs, a.act)
+        if a.time_reps:
+            programs[entry] = compiled_update(config, a.obs, a.act)
+    for entry, seconds in (time_updates(programs, a.time_reps) if a.time_reps else {}).items():
+        results[entry]["seconds_per_update"] = seconds
     base = results[algos[0]]
-    print(f"{'algo':8s} {'MFLOP / update':>15s} {'MB accessed':>12s} {'FLOPs / ' + algos[0]:>12s}")
-    for algo, r in results.items():
+    width = max(8, *(len(x) for x in algos))
+    print(f"{'algo':{width}s} {'MFLOP / update':>15s} {'MB accessed':>12s} {'FLOPs / base':>12s} {'time / base':>12s}")
+    for entry, r in results.items():
         r["flops_over_base"] = r["flops"] / base["flops"]
         r["bytes_over_base"] = r["bytes_accessed"] / max(base["bytes_accessed"], 1.0)
-        print(f"{algo:8s} {r['flops'] / 1e6:15.1f} {r['bytes_accessed'] / 1e6:12.1f} {r['flops_over_base']:12.3f}")
+        if "seconds_per_update" in r:
+            r["time_over_base"] = r["seconds_per_update"] / base["seconds_per_update"]
+        ratio = f"{r['time_over_base']:12.3f}" if "time_over_base" in r else f"{'-':>12s}"
+        mflop, mb = r["flops"] / 1e6, r["bytes_accessed"] / 1e6
+        print(f"{entry:{width}s} {mflop:15.1f} {mb:12.1f} {r['flops_over_base']:12.3f} {ratio}")
     record = {
         "provenance": provenance(None if argv is None else ["python", "-m", "benchmarks.update_cost", *argv]),
         "sizes": {"obs": a.obs, "act": a.act, "batch": a.batch, "hidden": list(hidden)},

@@ -155,3 +155,43 @@ def test_bad_kind_raises(bad_kind: str) -> None:
         apply_actuator(jnp.zeros(3), 0.5, bad_kind)
     with pytest.raises(ValueError, match="kind"):
         redundant_mask(jnp.zeros(3), 0.5, bad_kind)
+
+
+@pytest.mark.parametrize("jit", [False, True])
+@pytest.mark.parametrize("kind", KINDS)
+@pytest.mark.parametrize("eap", EAPS)
+def test_oracle_map_makes_the_chain_the_identity(kind: str, eap: float, jit: bool) -> None:
+    """actuator(oracle_map(e)) == e on the whole range, and no oracle output lies in the redundant region."""
+    from mnse_jax.envs.actuators import oracle_map
+
+    chain = _maybe_jit(lambda e: apply_actuator(oracle_map(e, eap, kind), eap, kind), jit)
+    e = GRID[::10]
+    np.testing.assert_allclose(chain(e), e, atol=2e-6)
+    assert not bool(jnp.any(redundant_mask(oracle_map(e, eap, kind), eap, kind)))
+    # A closed form for each kind, computed independently of the module.
+    expected = eap * e if kind == "saturation" else np.sign(e) * (1.0 - eap + eap * np.abs(e))
+    np.testing.assert_allclose(oracle_map(e, eap, kind), expected, atol=1e-6)
+
+
+@pytest.mark.parametrize("eap_in_state", [False, True])
+def test_oracle_wrapper_steps_the_env_with_the_mapped_action(eap_in_state: bool) -> None:
+    """oracle_map=True gives the env the oracle's u, so its step equals a plain env stepped with oracle_map(e), with no
+    redundant share; the config refuses it without an actuator nonlinearity."""
+    from mnse_jax.config import ConfigError, TrainConfig
+    from mnse_jax.envs import registry
+    from mnse_jax.envs.actuators import oracle_map
+
+    kw = dict(actuator="saturation", eap=0.4, auto_reset=False, eap_in_state=eap_in_state)
+    plain, oracle = registry.make("pointmass", **kw), registry.make("pointmass", oracle_map=True, **kw)
+    state = plain.reset(jax.random.PRNGKey(0))
+    e = jnp.asarray([0.9, -0.7])
+    a = oracle.step(state, e)
+    b = plain.step(state, oracle_map(e, 0.4, "saturation"))
+    np.testing.assert_array_equal(a.obs, b.obs)
+    np.testing.assert_array_equal(a.reward, b.reward)
+    assert float(a.info["redundant_fraction"]) == 0.0
+    assert float(plain.step(state, e).info["redundant_fraction"]) == 1.0  # the same e without the oracle
+    with pytest.raises(ConfigError, match="oracle_map=True needs an actuator"):
+        TrainConfig.from_preset("smoke", env="pointmass", actuator="none", oracle_map=True)
+    with pytest.raises(ValueError, match="oracle_map=True needs"):
+        registry.make("pointmass", actuator="none", oracle_map=True)

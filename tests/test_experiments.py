@@ -175,3 +175,17 @@ def test_update_cost_counts_mnse_above_sac(tmp_path):
     written = json.loads((tmp_path / "update_cost.json").read_text())
     assert written["sizes"]["hidden"] == [32, 32]
     assert written["provenance"]["command"] == "python -m benchmarks.update_cost " + " ".join(args)
+
+
+def test_update_cost_takes_overrides_and_times_in_one_process(tmp_path):
+    """An `algo+key=value` entry is that algorithm with the overrides; --time-reps adds seconds per update and the
+    ratio to the first entry, measured in the same process."""
+    joint = "mnse+mnse.objective=joint+mnse.entropy=applied"
+    args = ["--algos", f"sac,{joint}", "--obs", "5", "--act", "2", "--batch", "16", "--hidden", "32,32"]
+    record = update_cost.main([*args, "--time-reps", "20", "--out", str(tmp_path)])
+    sac, new = record["algos"]["sac"], record["algos"][joint]
+    assert new["flops"] > sac["flops"] > 0 and sac["time_over_base"] == 1.0
+    assert new["seconds_per_update"] > 0
+    assert new["time_over_base"] == new["seconds_per_update"] / sac["seconds_per_update"]
+    with pytest.raises(ValueError, match="is not key=value"):
+        update_cost.parse_entry("mnse+objective")
