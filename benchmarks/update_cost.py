@@ -114,9 +114,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
     programs = {}
     for entry in algos:
         algo, overrides = parse_entry(entry)
-        config = TrainConfig.from_preset(
-            "fast", env="ant", algo=algo, batch_size=a.batch, **hidden_sizes(algo, hidden), **overrides
-        )
+        keys = {**hidden_sizes(algo, hidden), **overrides}  # an entry's own keys win over --hidden
+        config = TrainConfig.from_preset("fast", env="ant", algo=algo, batch_size=a.batch, **keys)
         results[entry] = update_cost(config, a.obs, a.act)
         if a.time_reps:
             programs[entry] = compiled_update(config, a.obs, a.act)
