@@ -1,17 +1,17 @@
-"""MNSE against SAC behind a saturating actuator at eap 0.4: one configuration per process, K vmapped seeds.
+"""MNSE, SAC and their controls behind a nonlinear actuator: one configuration per process, K vmapped seeds.
 
     python -m experiments.mnse_saturation --out results/mnse_saturation --config ant_u_mnse
     python -m experiments.mnse_saturation --list
 
 Configurations `<setting>_<method>`: settings ant_y, ant_u, halfcheetah_y (saturation at eap 0.4, the control cost on
-y or u) and hopper_dz (dead zone at eap 0.4); methods sac, sac_oracle (SAC through the fixed map onto the actuator's
-effective range), mnse (the gap alone through the forward model), mnse_paper (Eq. 13), mnse_joint (Eq. 9: theta on
-Q + alpha * gap, applied-action entropy), mnse_joint_inner (the same, inner-policy entropy) and mnse_frozen (theta
-held at the identity). Each call trains one configuration into `--out/<config>/` (metrics.jsonl streams chunk by
-chunk, so a killed job keeps its finished chunks) and merges its summary into `--out/summary.json`: final evaluation
-returns per seed with a 95 % bootstrap interval, evaluation episode lengths, the redundant share of applied actions,
-the slope range of the map (MNSE), alpha, the entropies, q_mean (training, last chunk) and the kNN next-state
-entropy. Extra `key=value` arguments go to the TrainConfig (e.g. `total_steps=20000` for a smoke test).
+y or u) and hopper_dz (dead zone at eap 0.2, table 2); methods sac, sac_oracle (SAC through the fixed map onto the
+actuator's effective range), mnse (the gap alone through the forward model), mnse_paper (Eq. 13), mnse_joint
+(Eq. 9: theta on Q + alpha * gap, applied-action entropy), mnse_joint_inner (the same, inner-policy entropy) and
+mnse_frozen (theta held at the identity). Each call trains one configuration into `--out/<config>/` (metrics.jsonl
+streams chunk by chunk, so a killed job keeps its finished chunks) and merges its summary into `--out/summary.json`:
+final evaluation returns per seed with a 95 % bootstrap interval, evaluation episode lengths, the redundant share of
+applied actions, the slope range of the map (MNSE), alpha, the entropies, q_mean (training, last chunk) and the kNN
+next-state entropy. Extra `key=value` arguments go to the TrainConfig (e.g. `total_steps=20000` for a smoke test).
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ SETTINGS = {
     "ant_y": ("ant", "y", "saturation", 0.4),
     "ant_u": ("ant", "u", "saturation", 0.4),
     "halfcheetah_y": ("halfcheetah", "y", "saturation", 0.4),
-    "hopper_dz": ("hopper", "y", "deadzone", 0.4),  # paper table 2's dead zone, at the EAP of the other rows
+    "hopper_dz": ("hopper", "y", "deadzone", 0.2),  # paper table 2's setting for hopper
 }
 CONFIGS = {f"{s}_{m}": (s, m) for s in SETTINGS for m in METHODS}
 

@@ -15,11 +15,19 @@ ROOT = Path(__file__).resolve().parents[1]  # where `python -m experiments.x` fi
 
 
 def test_configurations_cover_the_grid():
-    """Three settings (ant y/u, halfcheetah y) x three methods, each with its own ctrl_cost_on and estimator."""
-    assert len(mnse_saturation.CONFIGS) == 9
+    """Four settings (ant y/u, halfcheetah y, hopper's dead zone) x seven methods, each with its own keys; every
+    configuration's keys build a valid TrainConfig."""
+    from mnse_jax.cli import parse_args
+
+    assert len(mnse_saturation.CONFIGS) == 4 * 7
     args = mnse_saturation.config_args("ant_u_mnse_paper", seeds=5, steps=1_000_000)
     assert {"env=ant", "eap=0.4", "ctrl_cost_on=u", "seeds=5", "mnse.theta_estimator=paper"} <= set(args)
     assert "ctrl_cost_on=y" in mnse_saturation.config_args("halfcheetah_y_sac", seeds=1, steps=10)
+    assert {"algo=sac", "oracle_map=true"} <= set(mnse_saturation.config_args("ant_u_sac_oracle", seeds=1, steps=10))
+    joint = set(mnse_saturation.config_args("hopper_dz_mnse_joint", seeds=1, steps=10))
+    assert {"env=hopper", "actuator=deadzone", "eap=0.2", "mnse.objective=joint", "mnse.entropy=applied"} <= joint
+    for name in ("ant_u_sac_oracle", "hopper_dz_mnse_joint", "ant_y_mnse_frozen", "halfcheetah_y_mnse_joint_inner"):
+        parse_args(mnse_saturation.config_args(name, seeds=1, steps=100_000))
 
 
 def test_metaworld_configurations_and_list():
