@@ -1,7 +1,8 @@
 """mnse_jax: Maximum Next-State Entropy and SAC as one compiled JAX program on Brax/MJX physics.
 
 Public API (imported lazily, so `python -m mnse_jax.train --help` does not load jax or brax):
-`TrainConfig`, `make_trainer`, `Trainer`, `TrainState`, `run`, `RunResult`, `make_env`, and the modules `action_map`,
+`TrainConfig`, `make_trainer`, `Trainer`, `TrainState`, `run`, `RunResult`, `make_env`, `load_policy` (a trained
+policy without its training state: `policy = load_policy(RUN_DIR); action = policy(obs)`), and the modules `action_map`,
 `inverse_dynamics`, `toy`, `envs`, `entropy`, `networks`, `stats`, `training`.
 """
 
@@ -20,6 +21,7 @@ _LAZY = {
     "run": ("mnse_jax.training.loop", "run"),
     "RunResult": ("mnse_jax.training.loop", "RunResult"),
     "make_env": ("mnse_jax.envs", "make"),
+    "load_policy": ("mnse_jax.policy_io", "load_policy"),
 }
 _MODULES = ("action_map", "inverse_dynamics", "toy", "envs", "entropy", "networks", "stats", "training")
 

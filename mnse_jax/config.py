@@ -83,6 +83,7 @@ class TrainConfig:
     eval_episodes: int = _f(16, "episodes per evaluation, run in parallel")
     checkpoint_every: int = _f(100_000, "environment steps between checkpoints (also at the end and on Ctrl-C)")
     progress: bool = _f(True, "show a progress bar with env steps/s and ETA")
+    logger: str = _f("jsonl", "jsonl (metrics.jsonl only) or tensorboard (also event files in RUN_DIR/tensorboard)")
     compile_cache: str | None = _f(
         "~/.cache/mnse_jax/xla",
         "persistent XLA compilation cache directory (a repeated configuration skips XLA compilation); null = off",

@@ -14,6 +14,7 @@ if TYPE_CHECKING:
 
 BACKENDS = ("mjx", "generalized", "positional", "spring")
 ACTIVATIONS = ("relu", "tanh", "silu", "elu")
+LOGGERS = ("jsonl", "tensorboard")
 
 
 def unused_section_error(key: str, algo: str) -> ConfigError:
@@ -58,6 +59,7 @@ def validate(c: TrainConfig) -> None:
     allowed("algo", c.algo, ALGO_NAMES)
     allowed("backend", c.backend, BACKENDS)
     allowed("activation", c.activation, ACTIVATIONS)
+    allowed("logger", c.logger, LOGGERS)
     allowed("ctrl_cost_on", c.ctrl_cost_on, ("y", "u"))
     allowed("preset", c.preset, tuple(PRESETS))
     allowed("distributed", c.distributed, ("auto", "off"))

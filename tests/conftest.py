@@ -8,6 +8,10 @@ import tempfile
 import jax
 import pytest
 
+# MuJoCo picks its OpenGL backend when it is imported: offscreen EGL (Mesa's software renderer without a GPU) for the
+# rendering tests, as `mnse_jax.play` does.
+os.environ.setdefault("MUJOCO_GL", "egl")
+
 _CACHE = os.environ.get("MNSE_TEST_XLA_CACHE") or os.path.join(tempfile.gettempdir(), "mnse_jax_xla_cache")
 jax.config.update("jax_compilation_cache_dir", _CACHE)
 # CLI runs in subprocesses inherit the environment: keep them on the test cache, not the user's ~/.cache.

@@ -23,7 +23,9 @@ from mnse_jax.checkpoint import Checkpointer, CheckpointMismatch
 from mnse_jax.cli import CONFIG_FILE, load_saved_config, save_config
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.interrupt import GracefulInterrupt
-from mnse_jax.metrics import MetricsWriter, drop_records_after, read_metrics
+from mnse_jax.metrics import drop_records_after, read_metrics
+from mnse_jax.policy_io import write_export
+from mnse_jax.tensorboard import metrics_writer
 from mnse_jax.training import distributed, guard, make_trainer
 from mnse_jax.training.base import LoopState, Trainer
 from mnse_jax.training.failures import run_errors, start_errors
@@ -198,7 +200,7 @@ def _run_locked(
         if primary:
             save_config(config.replace(resume=None), run_dir / CONFIG_FILE)  # only once the state is known to fit it
             layout.write(run_dir)
-        writer = MetricsWriter(run_dir / METRICS_FILE) if primary else _NoWriter()
+        writer = metrics_writer(run_dir / METRICS_FILE, config) if primary else _NoWriter()
     bar = _progress(config, config.env_steps_after(start_chunk)) if primary else None
     saved_layout = {"layout": layout.record()}
     labels = config.run_labels  # run_seed, run_eap, ...: the same in every row
@@ -237,6 +239,8 @@ def _run_locked(
                 last_time = time.perf_counter()
             if chunks_done > saved_chunk:  # stopped early by max_chunks: keep the run resumable
                 ckpt.save(chunks_done, state, metadata={"chunk": chunks_done, **saved_layout})
+            if primary and layout.processes == 1:  # the policy alone, loadable without the training state
+                write_export(run_dir, trainer, layout.real_runs(state))
     finally:
         if bar is not None:
             bar.close()

@@ -1,0 +1,138 @@
+"""Watch a trained policy: `python -m mnse_jax.play RUN_DIR [seed=K] [episodes=N] [stochastic] [key=value ...]`.
+
+Loads the policy of the run's newest checkpoint that restores (parameters only: `mnse_jax.policy`), runs it on the
+run's own evaluation environment (actuator, EAP, time limit) from the reset keys of the run's last evaluation, and
+writes into `out` (default RUN_DIR/play): a video (MP4, or GIF without an encoder) rendered offscreen by MuJoCo (a
+2-D drawing for pointmass and onestep) with the step, the return so far and the actuator's saturated share beside
+it, a still frame (PNG), and an interactive HTML page. Exit statuses as the trainer's: 0 done, 2 bad input.
+"""
+
+from __future__ import annotations
+
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+from mnse_jax.render import use_egl_by_default
+
+use_egl_by_default()  # before anything imports mujoco
+
+from mnse_jax.config import ConfigError  # noqa: E402
+
+USAGE = """usage: python -m mnse_jax.play RUN_DIR [key=value ...] [stochastic]
+
+  seed=K         the run of a multi-seed directory with seed K (default: the first)
+  episodes=N     episodes to play, 1..eval_episodes (default 1): those of the run's last evaluation
+  stochastic     sample the stochastic policy (default: the deterministic one that evaluation runs)
+  steps=T        cut every episode after T steps (default: the run's episode length)
+  every=K        draw every K-th step (default 1); the video plays in real time either way
+  width=W height=H   frame size in pixels (default 320 x 240)
+  step=S         the checkpoint step to load (default: the newest that restores)
+  out=DIR        output folder (default RUN_DIR/play)
+  html=false     no HTML page; libs=DIR inlines the page's scripts from local copies (docs/play.md)"""
+
+
+@dataclass(frozen=True)
+class PlayArgs:
+    run_dir: Path
+    seed: int | None = None
+    episodes: int = 1
+    stochastic: bool = False
+    steps: int | None = None
+    every: int = 1
+    width: int = 320
+    height: int = 240
+    step: int | None = None
+    out: Path | None = None
+    html: bool = True
+    libs: Path | None = None
+
+
+_INTS = ("seed", "episodes", "steps", "every", "width", "height", "step")
+
+
+def parse(argv: list[str]) -> PlayArgs:
+    """The command line as `PlayArgs`; ConfigError (one line) for anything else."""
+    if not argv or argv[0].startswith("-") or "=" in argv[0]:
+        raise ConfigError("the first argument must be a run directory; see --help")
+    values: dict[str, object] = {"run_dir": Path(argv[0])}
+    for arg in argv[1:]:
+        key, sep, value = arg.partition("=")
+        if key == "stochastic" and value in ("", "true", "false"):
+            values["stochastic"] = value != "false"
+        elif not sep or key not in PlayArgs.__dataclass_fields__ or key == "run_dir":
+            raise ConfigError(f"argument {arg!r} is not allowed; see --help for the keys")
+        elif key in _INTS:
+            if not value.lstrip("-").isdigit() or (int(value) < (0 if key in ("seed", "step") else 1)):
+                raise ConfigError(f"{key}={value!r} is not allowed; allowed: a whole number >= 1 (seed, step: >= 0)")
+            values[key] = int(value)
+        elif key == "html":
+            if value not in ("true", "false"):
+                raise ConfigError(f"html={value!r} is not allowed; allowed: true, false")
+            values[key] = value == "true"
+        else:
+            values[key] = Path(value)
+    return PlayArgs(**values)  # type: ignore[arg-type]
+
+
+def play(args: PlayArgs) -> dict[str, Path]:
+    """Roll out, render and write; the paths written, by kind ("video", "still", "html")."""
+    import jax
+    from PIL import Image
+
+    from mnse_jax.envs import traced
+    from mnse_jax.policy_io import load_policy
+    from mnse_jax.render import frames, write_video
+    from mnse_jax.rollout import rollout
+    from mnse_jax.viewer import brax_page, toy_page
+
+    policy = load_policy(args.run_dir, seed=args.seed, step=args.step)
+    config = policy.config
+    if not 1 <= args.episodes <= config.eval_episodes:
+        raise ConfigError(f"episodes={args.episodes} is not allowed; allowed: 1..{config.eval_episodes}")
+    key = jax.random.PRNGKey(policy.seed) if args.stochastic else None
+    episodes = rollout(policy, args.episodes, key=key, steps=args.steps)
+    kind = "stochastic" if args.stochastic else "deterministic"
+    title = f"{config.env} {config.algo} eap {config.eap:g}"
+    for i in range(args.episodes):
+        print(
+            f"episode {i} (seed {policy.seed}, {kind}): return {episodes.returns[i]:.2f} in {episodes.lengths[i]} "
+            f"steps, saturated share {100 * episodes.redundant_share(i):.1f}%"
+        )
+    out = args.out or args.run_dir / "play"
+    out.mkdir(parents=True, exist_ok=True)
+    stem = out / f"seed{policy.seed}-{kind}"
+    images = list(frames(episodes, title, size=(args.width, args.height), every=args.every))
+    dt = float(getattr(traced(episodes.env).env, "dt", 0.1))
+    written = {"video": write_video(images, stem, fps=1.0 / (dt * args.every))}
+    written["still"] = stem.with_suffix(".png")
+    Image.fromarray(images[min(len(images) - 1, int(episodes.lengths[0]) // args.every // 2)]).save(written["still"])
+    if args.html:
+        page = brax_page(episodes.env, episodes, args.libs) if "qpos" in episodes.states else toy_page(episodes, title)
+        if page is None:
+            print(f"note: no HTML page for env={config.env} (not a Brax system)")
+        else:
+            written["html"] = stem.with_suffix(".html")
+            written["html"].write_text(page, encoding="utf-8")
+    print(f"wrote {len(images)} frames: " + ", ".join(str(p) for p in written.values()))
+    if args.html and "x_pos" in episodes.states and args.libs is None:
+        print("note: the HTML page loads its viewer scripts from the web (libs=DIR inlines local copies)")
+    return written
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Parse, play, report; bad input is one line on stderr and exit status 2."""
+    argv = sys.argv[1:] if argv is None else argv
+    if any(a in ("-h", "--help", "help") for a in argv):
+        print(USAGE)
+        return 0
+    try:
+        play(parse(argv))
+    except (ConfigError, FileNotFoundError) as err:
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

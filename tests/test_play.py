@@ -1,0 +1,175 @@
+"""The policy outside training: `load_policy`, the exported `policy.msgpack`, `python -m mnse_jax.play`'s video and
+bad input, and `logger=tensorboard`. One tiny pointmass MNSE run (two seeds, a dead-zone actuator) serves them all."""
+
+from __future__ import annotations
+
+import struct
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from mnse_jax import action_map
+from mnse_jax.config import TrainConfig
+from mnse_jax.metrics import read_metrics
+from mnse_jax.training.loop import run
+
+TINY = dict(
+    algo="mnse",
+    env="pointmass",
+    eap=0.5,
+    seeds=2,
+    num_envs=8,
+    hidden=(32, 32),
+    total_steps=1_200,
+    learning_starts=400,
+    log_every=400,
+    eval_every=800,
+    eval_episodes=4,
+    checkpoint_every=800,
+    nse_samples=16,
+    progress=False,
+    logger="tensorboard",
+    mnse={"inverse_hidden": (32, 32), "mapping_bins": 5},
+)
+
+
+@pytest.fixture(scope="module")
+def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    directory = tmp_path_factory.mktemp("play") / "run"
+    run(TrainConfig.from_preset("smoke", **TINY), run_dir=directory)
+    return directory
+
+
+def test_load_policy_reproduces_the_logged_evaluation(run_dir: Path) -> None:
+    """The deterministic policy on the last evaluation's episodes gives the return the run logged, bit for bit."""
+    from mnse_jax import load_policy
+    from mnse_jax.rollout import rollout
+
+    last = [r for r in read_metrics(run_dir / "metrics.jsonl") if "eval/episode_return" in r][-1]
+    for i, seed in enumerate(last["run_seed"]):
+        policy = load_policy(run_dir, seed=seed)
+        episodes = rollout(policy, policy.config.eval_episodes)
+        assert float(jnp.mean(jnp.asarray(episodes.returns))) == last["eval/episode_return"][i]
+        assert float(np.mean(episodes.lengths)) == last["eval/episode_length"][i]
+
+
+def test_the_policy_acts_through_the_learned_map(run_dir: Path) -> None:
+    """MNSE's action is f_theta(tanh(loc)), what the env receives; a key samples the stochastic policy."""
+    from mnse_jax import load_policy
+    from mnse_jax.networks import GaussianPolicy
+
+    policy = load_policy(run_dir, seed=1)
+    theta = policy.leaves["agent/theta"]
+    assert np.abs(theta).max() > 0  # the map has moved away from the identity
+    obs = jax.random.normal(jax.random.PRNGKey(3), (5, policy.obs_size))
+    params = {"params": {"MLP_0": {}}}
+    for name, value in policy.leaves.items():
+        if name.startswith("agent/sac/policy/params/MLP_0/"):
+            layer, leaf = name.split("/")[-2:]
+            params["params"]["MLP_0"].setdefault(layer, {})[leaf] = value
+    stats = [policy.leaves[f"obs_stats/{k}"] for k in ("count", "mean", "m2")]
+    normed = (obs - stats[1]) / (jnp.sqrt(stats[2] / stats[0]) + 1e-6)
+    loc, _ = GaussianPolicy(policy.act_size, (32, 32), policy.config.activation).apply(params, normed)
+    expected = action_map.forward(jnp.asarray(theta), jnp.tanh(loc), policy.config.mnse.slope_floor)
+    np.testing.assert_allclose(policy(obs), expected, rtol=1e-6, atol=1e-6)
+    assert policy(obs[0]).shape == (policy.act_size,)
+    sampled = policy(obs, jax.random.PRNGKey(0))
+    assert sampled.shape == obs.shape[:1] + (policy.act_size,) and not np.allclose(sampled, policy(obs))
+
+
+def test_the_exported_file_round_trips_bitwise(run_dir: Path) -> None:
+    """policy.msgpack re-serializes to the same bytes, holds the checkpoint's leaves exactly, and acts the same."""
+    from mnse_jax import load_policy
+    from mnse_jax.policy import export_bytes, read_export
+    from mnse_jax.policy_io import checkpoint_steps, read_step
+
+    path = run_dir / "policy.msgpack"
+    text, obs_size, act_size, leaves = read_export(path)
+    assert export_bytes(text, obs_size, act_size, leaves) == path.read_bytes()
+    saved = read_step(run_dir, checkpoint_steps(run_dir)[-1], sorted(leaves))
+    for name, value in leaves.items():
+        assert value.dtype == saved[name].dtype and value.tobytes() == saved[name].tobytes(), name
+    assert "agent/theta" in leaves and not any("buffer" in n or "/q/" in n for n in leaves)
+    obs = jax.random.normal(jax.random.PRNGKey(1), (7, obs_size))
+    from_file, from_checkpoint = load_policy(path, seed=1), load_policy(run_dir, seed=1)
+    assert np.asarray(from_file(obs)).tobytes() == np.asarray(from_checkpoint(obs)).tobytes()
+
+
+def _event_scalars(folder: Path) -> dict[tuple[str, int], float]:
+    """(tag, step) -> value of every scalar in a folder's TensorBoard event files (TFRecord framing, read here)."""
+    from tensorboardX.proto import event_pb2
+
+    out = {}
+    for path in sorted(folder.glob("events.out.tfevents.*")):
+        data, at = path.read_bytes(), 0
+        while at < len(data):
+            (length,) = struct.unpack("<Q", data[at : at + 8])
+            event = event_pb2.Event.FromString(data[at + 12 : at + 12 + length])
+            at += 12 + length + 4
+            for value in event.summary.value:
+                out[(value.tag, event.step)] = value.simple_value
+    return out
+
+
+def test_tensorboard_holds_the_metrics_scalars(run_dir: Path) -> None:
+    """Every numeric value of every metrics.jsonl row is in its seed's event file, at the row's env_steps."""
+    rows = read_metrics(run_dir / "metrics.jsonl")
+    for i, seed in enumerate(rows[0]["run_seed"]):
+        scalars = _event_scalars(run_dir / "tensorboard" / f"seed{seed}")
+        expected = {}
+        for row in rows:
+            for key, value in row.items():
+                if key in ("chunk", "env_steps") or key.startswith("run_"):
+                    continue
+                v = value[i] if isinstance(value, list) else value
+                if isinstance(v, int | float) and not isinstance(v, bool):
+                    expected[(key, row["env_steps"])] = np.float32(v)
+        assert expected and "eval/episode_return" in {k for k, _ in expected}
+        assert {k: np.float32(scalars[k]) for k in expected} == expected
+
+
+def test_play_writes_a_video_that_moves(run_dir: Path, tmp_path: Path) -> None:
+    """The video has a frame per state (the reset state and one per step) and is neither blank nor still."""
+    import imageio.v3 as iio
+
+    from mnse_jax import load_policy
+    from mnse_jax.play import main
+    from mnse_jax.rollout import rollout
+
+    assert main([str(run_dir), "seed=1", "steps=30", "episodes=2", f"out={tmp_path}"]) == 0
+    lengths = rollout(load_policy(run_dir, seed=1), 2, steps=30).lengths
+    video = np.stack(list(iio.imiter(tmp_path / "seed1-deterministic.mp4")))
+    assert video.shape[0] == int(np.sum(lengths + 1))
+    assert video.std() > 10  # not one colour
+    assert np.abs(np.diff(video[: lengths[0] + 1].astype(int), axis=0)).max(axis=(1, 2, 3)).min() > 0  # it moves
+    assert (tmp_path / "seed1-deterministic.png").is_file()
+    assert "pointmass" in (tmp_path / "seed1-deterministic.html").read_text()
+
+
+@pytest.mark.parametrize(
+    "case", ["missing dir", "no checkpoint", "unknown seed", "another version", "bad key", "bad number"]
+)
+def test_bad_input_is_one_line_and_status_2(
+    case: str, run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    from mnse_jax.play import main
+
+    target = tmp_path / "copy"
+    argv = [str(target)]
+    if case == "no checkpoint":
+        target.mkdir()
+        (target / "config.yaml").write_text((run_dir / "config.yaml").read_text())
+    elif case == "unknown seed":
+        argv = [str(run_dir), "seed=7"]
+    elif case == "another version":
+        target.write_bytes((run_dir / "policy.msgpack").read_bytes().replace(b"mnse_jax.policy/1", b"mnse_jax.policy/0"))
+    elif case == "bad key":
+        argv = [str(run_dir), "colour=red"]
+    elif case == "bad number":
+        argv = [str(run_dir), "episodes=many"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "\n" not in err, err
