@@ -9,15 +9,16 @@ it, a still frame (PNG), and an interactive HTML page. Exit statuses as the trai
 
 from __future__ import annotations
 
+import os
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-from mnse_jax.render import use_egl_by_default
+# MuJoCo picks its OpenGL backend when it is imported: offscreen EGL (Mesa's software renderer on a machine without a
+# GPU) unless the caller chose one (MUJOCO_GL=osmesa, glfw with a display).
+os.environ.setdefault("MUJOCO_GL", "egl")
 
-use_egl_by_default()  # before anything imports mujoco
-
-from mnse_jax.config import ConfigError  # noqa: E402
+from mnse_jax.config import ConfigError
 
 USAGE = """usage: python -m mnse_jax.play RUN_DIR [key=value ...] [stochastic]
 

@@ -2,12 +2,12 @@
 panel with the step, the return so far and the actuator's saturated (redundant) share; the video file.
 
 Offscreen rendering needs an OpenGL backend chosen before mujoco is imported: `MUJOCO_GL=egl` (Mesa's software
-EGL on a machine without a GPU: Debian's libegl1 and libegl-mesa0) is what `mnse_jax.play` sets when nothing is set.
+EGL on a machine without a GPU: Debian's libegl1 and libegl-mesa0) is what `mnse_jax.play` sets when nothing is set;
+`mnse_jax.config` imports no mujoco, so that setting comes first.
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -134,8 +134,3 @@ def write_video(images: list[np.ndarray], path: Path, fps: float) -> Path:
         for f in images:
             writer.append_data(pad(f))
     return path
-
-
-def use_egl_by_default() -> None:
-    """Set `MUJOCO_GL=egl` unless a backend is chosen already (it must be set before mujoco renders)."""
-    os.environ.setdefault("MUJOCO_GL", "egl")

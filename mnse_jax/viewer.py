@@ -26,20 +26,22 @@ LIB_FILES = ("three.module.js", "OrbitControls.js", "lil-gui.esm.js", "pako.min.
 
 def brax_page(env: Any, episodes: Episodes, libs: Path | None = None) -> str | None:
     """Brax's viewer page of every episode in turn; None where the env is not a Brax system (Meta-World)."""
-    from brax.base import Transform
-    from brax.io import html
-
     from mnse_jax.envs import traced
 
     sys = getattr(traced(env).env, "sys", None)
     if sys is None or "x_pos" not in episodes.states:
         return None
     pos, rot = episodes.states["x_pos"], episodes.states["x_rot"]
-    states = [
-        SimpleNamespace(x=Transform(pos=pos[t, i], rot=rot[t, i]))
-        for i in range(pos.shape[1])
-        for t in range(int(episodes.lengths[i]) + 1)
-    ]
+    frames = [(pos[t, i], rot[t, i]) for i in range(pos.shape[1]) for t in range(int(episodes.lengths[i]) + 1)]
+    return brax_html(sys, frames, libs)
+
+
+def brax_html(sys: Any, frames: list[tuple[np.ndarray, np.ndarray]], libs: Path | None = None) -> str:
+    """Brax's viewer page of a Brax system moving through `frames`: (body positions, quaternions) of its links."""
+    from brax.base import Transform
+    from brax.io import html
+
+    states = [SimpleNamespace(x=Transform(pos=pos, rot=rot)) for pos, rot in frames]
     page = html.render(sys, states, height="100vh", colab=False)
     return page if libs is None else inline_scripts(page, libs)
 

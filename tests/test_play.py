@@ -77,7 +77,7 @@ def test_the_policy_acts_through_the_learned_map(run_dir: Path) -> None:
     np.testing.assert_allclose(policy(obs), expected, rtol=1e-6, atol=1e-6)
     assert policy(obs[0]).shape == (policy.act_size,)
     sampled = policy(obs, jax.random.PRNGKey(0))
-    assert sampled.shape == obs.shape[:1] + (policy.act_size,) and not np.allclose(sampled, policy(obs))
+    assert sampled.shape == (obs.shape[0], policy.act_size) and not np.allclose(sampled, policy(obs))
 
 
 def test_the_exported_file_round_trips_bitwise(run_dir: Path) -> None:
@@ -165,7 +165,8 @@ def test_bad_input_is_one_line_and_status_2(
     elif case == "unknown seed":
         argv = [str(run_dir), "seed=7"]
     elif case == "another version":
-        target.write_bytes((run_dir / "policy.msgpack").read_bytes().replace(b"mnse_jax.policy/1", b"mnse_jax.policy/0"))
+        data = (run_dir / "policy.msgpack").read_bytes()
+        target.write_bytes(data.replace(b"mnse_jax.policy/1", b"mnse_jax.policy/0"))
     elif case == "bad key":
         argv = [str(run_dir), "colour=red"]
     elif case == "bad number":
@@ -173,3 +174,70 @@ def test_bad_input_is_one_line_and_status_2(
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and "\n" not in err, err
+
+
+def _screenshot(page: Path, tmp_path: Path) -> np.ndarray:
+    """Headless Chromium's screenshot of `page` (WebGL on SwiftShader, its CPU renderer), as an RGB array."""
+    import shutil
+    import subprocess
+
+    from PIL import Image
+
+    browser = shutil.which("chromium") or shutil.which("chromium-browser")
+    if browser is None:
+        pytest.skip("headless Chromium is not installed (Debian package chromium; .ci/run installs it)")
+    shot = tmp_path / "shot.png"
+    flags = ["--headless", "--no-sandbox", "--enable-unsafe-swiftshader", "--use-angle=swiftshader"]
+    subprocess.run(
+        [browser, *flags, f"--screenshot={shot}", "--window-size=640,480", "--virtual-time-budget=5000", page.as_uri()],
+        capture_output=True,
+        timeout=120,
+        check=True,
+    )
+    return np.asarray(Image.open(shot).convert("RGB"))
+
+
+def _shows_a_scene(image: np.ndarray) -> bool:
+    """Not an empty page: many colours, spread over the picture."""
+    colours = len(np.unique(image.reshape(-1, 3), axis=0))
+    return colours > 50 and image.std() > 10
+
+
+def test_the_toy_page_plays_in_chromium(run_dir: Path, tmp_path: Path) -> None:
+    """The 2-D page needs no network: its canvas shows the arena, the goal and the mass."""
+    from mnse_jax import load_policy
+    from mnse_jax.rollout import rollout
+    from mnse_jax.viewer import toy_page
+
+    page = tmp_path / "toy.html"
+    page.write_text(toy_page(rollout(load_policy(run_dir), 1, steps=20), "pointmass"))
+    assert _shows_a_scene(_screenshot(page, tmp_path))
+
+
+def test_the_brax_page_shows_the_ant_in_chromium(tmp_path: Path) -> None:
+    """Brax's viewer page of a few ant states (MuJoCo stepped on the host, no MJX), its scripts inlined offline."""
+    import os
+
+    import brax
+    import mujoco
+    from brax.io import mjcf
+
+    from mnse_jax.viewer import LIB_FILES, brax_html
+
+    libs = Path(os.environ.get("MNSE_VIEWER_LIBS", "/nonexistent"))
+    if not all((libs / f).is_file() for f in LIB_FILES):
+        pytest.skip(
+            "the Brax page loads three.js, lil-gui and pako from the web, which this machine cannot reach, and "
+            "MNSE_VIEWER_LIBS names no local copies (.ci/run fetches them with tools/viewer_libs.sh)"
+        )
+    xml = Path(brax.__file__).parent / "envs" / "assets" / "ant.xml"
+    model = mujoco.MjModel.from_xml_path(str(xml))
+    data = mujoco.MjData(model)
+    frames = []
+    for _ in range(10):
+        mujoco.mj_step(model, data)
+        frames.append((data.xpos[1:].copy(), data.xquat[1:].copy()))
+    page = tmp_path / "ant.html"
+    page.write_text(brax_html(mjcf.load_model(model), frames, libs))
+    image = _screenshot(page, tmp_path)
+    assert _shows_a_scene(image)
