@@ -30,6 +30,7 @@ USAGE = """usage: python -m mnse_jax.play RUN_DIR [key=value ...] [stochastic]
   width=W height=H   frame size in pixels (default 320 x 240)
   step=S         the checkpoint step to load (default: the newest that restores)
   out=DIR        output folder (default RUN_DIR/play)
+  shadows=true   MuJoCo's shadows and reflections (off by default: 5x slower on a CPU's software renderer)
   html=false     no HTML page; libs=DIR inlines the page's scripts from local copies (docs/play.md)"""
 
 
@@ -46,6 +47,7 @@ class PlayArgs:
     step: int | None = None
     out: Path | None = None
     html: bool = True
+    shadows: bool = False
     libs: Path | None = None
 
 
@@ -67,9 +69,9 @@ def parse(argv: list[str]) -> PlayArgs:
             if not value.lstrip("-").isdigit() or (int(value) < (0 if key in ("seed", "step") else 1)):
                 raise ConfigError(f"{key}={value!r} is not allowed; allowed: a whole number >= 1 (seed, step: >= 0)")
             values[key] = int(value)
-        elif key == "html":
+        elif key in ("html", "shadows"):
             if value not in ("true", "false"):
-                raise ConfigError(f"html={value!r} is not allowed; allowed: true, false")
+                raise ConfigError(f"{key}={value!r} is not allowed; allowed: true, false")
             values[key] = value == "true"
         else:
             values[key] = Path(value)
@@ -103,7 +105,7 @@ def play(args: PlayArgs) -> dict[str, Path]:
     out = args.out or args.run_dir / "play"
     out.mkdir(parents=True, exist_ok=True)
     stem = out / f"seed{policy.seed}-{kind}"
-    images = list(frames(episodes, title, size=(args.width, args.height), every=args.every))
+    images = list(frames(episodes, title, size=(args.width, args.height), every=args.every, shadows=args.shadows))
     dt = float(getattr(traced(episodes.env).env, "dt", 0.1))
     written = {"video": write_video(images, stem, fps=1.0 / (dt * args.every))}
     written["still"] = stem.with_suffix(".png")

@@ -113,14 +113,27 @@ def build_policy(config: TrainConfig, obs_size: int, act_size: int, runs: Leaves
     missing = [n for n in [*names, *_EXTRA] if n not in runs]
     if missing:
         raise ConfigError(f"the saved policy lacks {missing[0]} (+{len(missing) - 1} more): another version's run")
-    paths = [f"agent/{_name(p)}" for p, _ in jax.tree_util.tree_flatten_with_path(abstract)[0]]
+    flat = jax.tree_util.tree_flatten_with_path(abstract)[0]
+    paths = [f"agent/{_name(p)}" for p, _ in flat]
     treedef = jax.tree.structure(abstract)
     leaves = {n: np.asarray(runs[n][run]) for n in [*names, *_EXTRA]}
+    shapes = {f"agent/{_name(p)}": tuple(x.shape) for p, x in flat}
+    bad = next((n for n in names if leaves[n].shape != shapes[n]), None)
+    if bad is not None:
+        raise ConfigError(
+            f"the saved {bad} has shape {leaves[bad].shape}, the run's config.yaml gives {shapes[bad]}: another "
+            "version's or configuration's run"
+        )
 
     def state_and_obs(leaves: Leaves, obs: jax.Array) -> tuple[Any, jax.Array]:
         state = jax.tree.unflatten(treedef, [leaves.get(p) for p in paths])
         stats = normalization.RunningStats(*(leaves[f"obs_stats/{k}"] for k in ("count", "mean", "m2")))
-        return state, normalization.normalize(stats, obs, config.normalize_obs)
+        normed = normalization.normalize(stats, obs, config.normalize_obs)
+        if config.on_policy and config.normalize_obs:  # PPO clips the normalized observation (training.on_policy)
+            from mnse_jax.training.on_policy import OBS_CLIP
+
+            normed = jnp.clip(normed, -OBS_CLIP, OBS_CLIP)
+        return state, normed
 
     @jax.jit
     def mode_fn(leaves: Leaves, obs: jax.Array) -> jax.Array:

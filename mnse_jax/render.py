@@ -30,8 +30,11 @@ def mj_model(env: Any) -> Any | None:
     return getattr(sys, "mj_model", None) or getattr(base, "mj_model", None)
 
 
-def _mujoco_frames(model: Any, states: dict[str, np.ndarray], i: int, n: int, size: tuple[int, int]) -> Iterator:
-    """Episode i's first n states rendered by MuJoCo (the env's "track" camera if it has one)."""
+def _mujoco_frames(
+    model: Any, states: dict[str, np.ndarray], i: int, n: int, size: tuple[int, int], shadows: bool = False
+) -> Iterator:
+    """Episode i's first n states rendered by MuJoCo (the env's "track" camera if it has one); shadows and
+    reflections only if asked (on Mesa's software renderer they make a frame about 5 times slower)."""
     import mujoco
 
     model = _copy_with_body_pos(model, states, i)
@@ -44,6 +47,8 @@ def _mujoco_frames(model: Any, states: dict[str, np.ndarray], i: int, n: int, si
                 data.mocap_pos[:], data.mocap_quat[:] = states["mocap_pos"][t, i], states["mocap_quat"][t, i]
             mujoco.mj_forward(model, data)
             renderer.update_scene(data, camera=camera)
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_SHADOW] = shadows
+            renderer.scene.flags[mujoco.mjtRndFlag.mjRND_REFLECTION] = shadows
             yield renderer.render()
 
 
@@ -100,14 +105,17 @@ def _panel(frame: np.ndarray, lines: list[str]) -> np.ndarray:
 
 
 def frames(
-    episodes: Episodes, title: str, *, size: tuple[int, int] = (320, 240), every: int = 1
+    episodes: Episodes, title: str, *, size: tuple[int, int] = (320, 240), every: int = 1, shadows: bool = False
 ) -> Iterator[np.ndarray]:
     """Every `every`-th state of every episode (reset state first, up to the step that ends it), with the panel."""
     model = mj_model(episodes.env)
     states = episodes.states
     for i in range(episodes.returns.shape[0]):
         n = int(episodes.lengths[i]) + 1  # the reset state and the state after every step
-        pictures = _mujoco_frames(model, states, i, n, size) if model is not None else _toy_frames(states, i, n, size)
+        if model is not None:
+            pictures = _mujoco_frames(model, states, i, n, size, shadows)
+        else:
+            pictures = _toy_frames(states, i, n, size)
         for t, picture in enumerate(pictures):
             if t % every and t != n - 1:
                 continue

@@ -3,6 +3,8 @@ bad input, and `logger=tensorboard`. One tiny pointmass MNSE run (two seeds, a d
 
 from __future__ import annotations
 
+import os
+import shutil
 import struct
 from pathlib import Path
 
@@ -38,8 +40,18 @@ TINY = dict(
 
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    directory = tmp_path_factory.mktemp("play") / "run"
-    run(TrainConfig.from_preset("smoke", **TINY), run_dir=directory)
+    """The tiny run, trained once per test session: pytest-xdist's workers share it (the first trains it under a
+    lock, the others wait for it), as their temporary folders share a parent."""
+    import fcntl
+
+    base = tmp_path_factory.getbasetemp()
+    shared = base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base  # the session's folder either way
+    directory = shared / "play_run"
+    with open(shared / "play_run.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if not (directory / "policy.msgpack").is_file():
+            shutil.rmtree(directory, ignore_errors=True)
+            run(TrainConfig.from_preset("smoke", **TINY), run_dir=directory)
     return directory
 
 
@@ -150,7 +162,16 @@ def test_play_writes_a_video_that_moves(run_dir: Path, tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    "case", ["missing dir", "no checkpoint", "unknown seed", "another version", "bad key", "bad number"]
+    "case",
+    [
+        "missing dir",
+        "no checkpoint",
+        "unknown seed",
+        "another version",
+        "another configuration",
+        "bad key",
+        "bad number",
+    ],
 )
 def test_bad_input_is_one_line_and_status_2(
     case: str, run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture
@@ -167,6 +188,9 @@ def test_bad_input_is_one_line_and_status_2(
     elif case == "another version":
         data = (run_dir / "policy.msgpack").read_bytes()
         target.write_bytes(data.replace(b"mnse_jax.policy/1", b"mnse_jax.policy/0"))
+    elif case == "another configuration":  # the checkpoint of one network, a config.yaml of another
+        shutil.copytree(run_dir / "checkpoints", target / "checkpoints")
+        (target / "config.yaml").write_text((run_dir / "config.yaml").read_text().replace("- 32\n", "- 16\n"))
     elif case == "bad key":
         argv = [str(run_dir), "colour=red"]
     elif case == "bad number":
@@ -174,6 +198,29 @@ def test_bad_input_is_one_line_and_status_2(
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and "\n" not in err, err
+
+
+def test_mujoco_renders_ant_frames_into_a_video(tmp_path: Path) -> None:
+    """MuJoCo's offscreen renderer (EGL) draws ant states (stepped on the host, no MJX) into a video that moves."""
+    import brax
+    import imageio.v3 as iio
+    import mujoco
+
+    from mnse_jax.render import _mujoco_frames, _panel, write_video
+
+    model = mujoco.MjModel.from_xml_path(str(Path(brax.__file__).parent / "envs" / "assets" / "ant.xml"))
+    data = mujoco.MjData(model)
+    data.ctrl[:] = 1.0
+    qpos = []
+    for _ in range(24):
+        for _ in range(5):
+            mujoco.mj_step(model, data)
+        qpos.append(data.qpos.copy())
+    states = {"qpos": np.stack(qpos)[:, None]}
+    images = [_panel(f, ["ant", f"step {t}"]) for t, f in enumerate(_mujoco_frames(model, states, 0, 24, (160, 120)))]
+    video = np.stack(list(iio.imiter(write_video(images, tmp_path / "ant", fps=20))))
+    assert video.shape[0] == 24 and video.std() > 10
+    assert np.abs(np.diff(video[:, :120, :160].astype(int), axis=0)).max(axis=(1, 2, 3)).min() > 0
 
 
 def _screenshot(page: Path, tmp_path: Path) -> np.ndarray:
@@ -216,8 +263,6 @@ def test_the_toy_page_plays_in_chromium(run_dir: Path, tmp_path: Path) -> None:
 
 def test_the_brax_page_shows_the_ant_in_chromium(tmp_path: Path) -> None:
     """Brax's viewer page of a few ant states (MuJoCo stepped on the host, no MJX), its scripts inlined offline."""
-    import os
-
     import brax
     import mujoco
     from brax.io import mjcf
