@@ -128,7 +128,7 @@ def sizes(config: TrainConfig) -> tuple[int, int]:
     """(obs_size, act_size) of the config's env (traced, not run)."""
     from mnse_jax.envs import make, spec
 
-    return spec(make(config.env, actuator=config.actuator, eap=config.eap, backend=config.backend))
+    return spec(make(config.env, actuator=config.actuator, eap=config.eap, backend=config.backend, worlds=1))
 
 
 def load_policy(path: str | Path, *, seed: int | None = None, step: int | None = None) -> Policy:
@@ -148,8 +148,8 @@ def load_policy(path: str | Path, *, seed: int | None = None, step: int | None =
 
     try:
         config = load_saved_config(path)
-    except FileNotFoundError as err:
-        raise ConfigError(str(err).replace("resume=", "")) from err
+    except (FileNotFoundError, ConfigError) as err:  # its messages name the directory as `resume=` does
+        raise ConfigError(str(err).replace(f"resume={str(path)!r}", repr(str(path)))) from err
     run = pick_run(config, seed)
     obs_size, act_size = sizes(config)
     names, _ = policy_leaf_names(_agent(config, obs_size, act_size), obs_size)

@@ -72,19 +72,26 @@ def render_fields(pipeline_state: Any, obs: jax.Array) -> dict[str, jax.Array]:
 
 
 def rollout(policy: Policy, episodes: int = 1, *, key: jax.Array | None = None, steps: int | None = None) -> Episodes:
-    """Run `episodes` of the run's last evaluation (its reset keys) with the deterministic policy, or with the
-    stochastic one when `key` is given; `steps` cuts them short (None: the config's episode length)."""
+    """The first `episodes` of the evaluation at the policy's step (its reset keys) with the deterministic policy, or
+    with the stochastic one when `key` is given; `steps` cuts them short (None: the config's episode length).
+
+    The program is laid out as the trainer's evaluation is: every evaluation episode and the entropy's start states
+    reset in one batch, every evaluation episode stepped in one batch, under a run axis of one. On a chaotic
+    environment (ant's contacts) a program that batches otherwise rounds differently and its episodes drift apart.
+    """
     config = policy.config
     if not 1 <= episodes <= config.eval_episodes:
         raise ValueError(f"episodes={episodes} is not allowed; allowed: 1..{config.eval_episodes} (eval_episodes)")
-    env = eval_env(config, episodes)
+    env = eval_env(config, config.eval_episodes + config.nse_states)
     length = steps or config.episode_length or _entry_length(config.env)
-    reset_keys = policy.episode_keys(episodes)
+    eval_key = jnp.asarray(policy.leaves["eval_key"])
+    probe_key, _ = jax.random.split(jax.random.fold_in(eval_key, 7))
+    reset_keys = jnp.concatenate([policy.episode_keys(), jax.random.split(probe_key, config.nse_states)])
     eap = _run_eap(config, policy.run)
+    first_n = lambda tree: jax.tree.map(lambda x: x[:episodes], tree)
 
-    @jax.jit
-    def run(leaves: dict[str, Any], keys: jax.Array, act_key: jax.Array) -> tuple[Any, Any]:
-        state = jax.vmap(env.reset)(keys)
+    def run_one(leaves: dict[str, Any], keys: jax.Array, act_key: jax.Array) -> tuple[Any, Any, Any]:
+        state = jax.tree.map(lambda x: x[: config.eval_episodes], jax.vmap(env.reset)(keys))
         if eap is not None:  # an EAP sweep: this run's EAP, as evaluation sets it
             state = state.replace(info={**state.info, "eap": jnp.full_like(state.info["eap"], eap)})
 
@@ -96,15 +103,18 @@ def rollout(policy: Policy, episodes: int = 1, *, key: jax.Array | None = None, 
                 action = policy.act_fn(leaves, state.obs, jax.random.fold_in(act_key, t))
             nxt = jax.vmap(env.step)(state, action)
             out = {"reward": nxt.reward, "alive": alive, "redundant": nxt.info["redundant_fraction"]}
-            out["render"] = render_fields(nxt.pipeline_state, nxt.obs)
+            out = first_n({**out, "render": render_fields(nxt.pipeline_state, nxt.obs)})
             return (nxt, alive * (1.0 - nxt.done), total + alive * nxt.reward), out  # summed as evaluation sums
 
-        alive = jnp.ones((episodes,))
+        alive = jnp.ones((config.eval_episodes,))
         (_, _, total), per_step = jax.lax.scan(body, (state, alive, jnp.zeros_like(alive)), jnp.arange(length))
-        return render_fields(state.pipeline_state, state.obs), total, per_step
+        return first_n(render_fields(state.pipeline_state, state.obs)), first_n(total), per_step
 
+    run = jax.jit(jax.vmap(run_one))  # the run axis of one, as the trainer's programs have
+    one = lambda x: jnp.asarray(x)[None]
     act_key = jax.random.PRNGKey(0) if key is None else key
-    first, total, per_step = jax.device_get(run(policy.leaves, reset_keys, act_key))
+    out = jax.device_get(run(jax.tree.map(one, policy.leaves), one(reset_keys), one(act_key)))
+    first, total, per_step = jax.tree.map(lambda x: x[0], out)
     alive = np.asarray(per_step["alive"])
     rewards = np.asarray(per_step["reward"])
     states = {k: np.concatenate([np.asarray(first[k])[None], np.asarray(v)]) for k, v in per_step["render"].items()}

@@ -161,6 +161,18 @@ def test_play_writes_a_video_that_moves(run_dir: Path, tmp_path: Path) -> None:
     assert "pointmass" in (tmp_path / "seed1-deterministic.html").read_text()
 
 
+def test_play_stochastic_samples_other_episodes(run_dir: Path, tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """`stochastic` samples the policy: other returns than the deterministic policy on the same episode."""
+    from mnse_jax.play import main
+
+    common = [str(run_dir), "steps=20", "html=false", f"out={tmp_path}"]
+    assert main([*common, "stochastic"]) == 0 and main(common) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if line.startswith("episode 0")]
+    assert len(lines) == 2 and "stochastic" in lines[0] and "deterministic" in lines[1]
+    assert lines[0].split("return")[1] != lines[1].split("return")[1]
+    assert (tmp_path / "seed0-stochastic.mp4").is_file() and not (tmp_path / "seed0-stochastic.html").exists()
+
+
 @pytest.mark.parametrize(
     "case",
     [
