@@ -55,25 +55,31 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return directory
 
 
-def test_load_policy_reproduces_the_logged_evaluation(run_dir: Path) -> None:
-    """The deterministic policy on the last evaluation's episodes gives the return the run logged, bit for bit."""
+@pytest.fixture(scope="module")
+def policies(run_dir: Path) -> dict[int, object]:
+    """The run's policies by seed, loaded from its checkpoint once for the module."""
     from mnse_jax import load_policy
+
+    return {seed: load_policy(run_dir, seed=seed) for seed in (0, 1)}
+
+
+def test_load_policy_reproduces_the_logged_evaluation(run_dir: Path, policies: dict) -> None:
+    """The deterministic policy on the last evaluation's episodes gives the return the run logged, bit for bit."""
     from mnse_jax.rollout import rollout
 
     last = [r for r in read_metrics(run_dir / "metrics.jsonl") if "eval/episode_return" in r][-1]
     for i, seed in enumerate(last["run_seed"]):
-        policy = load_policy(run_dir, seed=seed)
+        policy = policies[seed]
         episodes = rollout(policy, policy.config.eval_episodes)
         assert float(jnp.mean(jnp.asarray(episodes.returns))) == last["eval/episode_return"][i]
         assert float(np.mean(episodes.lengths)) == last["eval/episode_length"][i]
 
 
-def test_the_policy_acts_through_the_learned_map(run_dir: Path) -> None:
+def test_the_policy_acts_through_the_learned_map(policies: dict) -> None:
     """MNSE's action is f_theta(tanh(loc)), what the env receives; a key samples the stochastic policy."""
-    from mnse_jax import load_policy
     from mnse_jax.networks import GaussianPolicy
 
-    policy = load_policy(run_dir, seed=1)
+    policy = policies[1]
     theta = policy.leaves["agent/theta"]
     assert np.abs(theta).max() > 0  # the map has moved away from the identity
     obs = jax.random.normal(jax.random.PRNGKey(3), (5, policy.obs_size))
@@ -92,7 +98,7 @@ def test_the_policy_acts_through_the_learned_map(run_dir: Path) -> None:
     assert sampled.shape == (obs.shape[0], policy.act_size) and not np.allclose(sampled, policy(obs))
 
 
-def test_the_exported_file_round_trips_bitwise(run_dir: Path) -> None:
+def test_the_exported_file_round_trips_bitwise(run_dir: Path, policies: dict) -> None:
     """policy.msgpack re-serializes to the same bytes, holds the checkpoint's leaves exactly, and acts the same."""
     from mnse_jax import load_policy
     from mnse_jax.policy import export_bytes, read_export
@@ -106,7 +112,7 @@ def test_the_exported_file_round_trips_bitwise(run_dir: Path) -> None:
         assert value.dtype == saved[name].dtype and value.tobytes() == saved[name].tobytes(), name
     assert "agent/theta" in leaves and not any("buffer" in n or "/q/" in n for n in leaves)
     obs = jax.random.normal(jax.random.PRNGKey(1), (7, obs_size))
-    from_file, from_checkpoint = load_policy(path, seed=1), load_policy(run_dir, seed=1)
+    from_file, from_checkpoint = load_policy(path, seed=1), policies[1]
     assert np.asarray(from_file(obs)).tobytes() == np.asarray(from_checkpoint(obs)).tobytes()
 
 
@@ -143,16 +149,15 @@ def test_tensorboard_holds_the_metrics_scalars(run_dir: Path) -> None:
         assert {k: np.float32(scalars[k]) for k in expected} == expected
 
 
-def test_play_writes_a_video_that_moves(run_dir: Path, tmp_path: Path) -> None:
+def test_play_writes_a_video_that_moves(run_dir: Path, policies: dict, tmp_path: Path) -> None:
     """The video has a frame per state (the reset state and one per step) and is neither blank nor still."""
     import imageio.v3 as iio
 
-    from mnse_jax import load_policy
     from mnse_jax.play import main
     from mnse_jax.rollout import rollout
 
     assert main([str(run_dir), "seed=1", "steps=30", "episodes=2", f"out={tmp_path}"]) == 0
-    lengths = rollout(load_policy(run_dir, seed=1), 2, steps=30).lengths
+    lengths = rollout(policies[1], 2, steps=30).lengths
     video = np.stack(list(iio.imiter(tmp_path / "seed1-deterministic.mp4")))
     assert video.shape[0] == int(np.sum(lengths + 1))
     assert video.std() > 10  # not one colour
@@ -262,14 +267,13 @@ def _shows_a_scene(image: np.ndarray) -> bool:
     return colours > 50 and image.std() > 10
 
 
-def test_the_toy_page_plays_in_chromium(run_dir: Path, tmp_path: Path) -> None:
+def test_the_toy_page_plays_in_chromium(policies: dict, tmp_path: Path) -> None:
     """The 2-D page needs no network: its canvas shows the arena, the goal and the mass."""
-    from mnse_jax import load_policy
     from mnse_jax.rollout import rollout
     from mnse_jax.viewer import toy_page
 
     page = tmp_path / "toy.html"
-    page.write_text(toy_page(rollout(load_policy(run_dir), 1, steps=20), "pointmass"))
+    page.write_text(toy_page(rollout(policies[0], 1, steps=20), "pointmass"))
     assert _shows_a_scene(_screenshot(page, tmp_path))
 
 
