@@ -64,11 +64,7 @@ class TrainConfig:
     episode_length: int | None = _f(None, "time limit in env steps (a truncation); null = the env's (1000 or 500)")
     solver_iterations: int | None = _f(None, "MuJoCo solver iterations; null keeps Brax's per-env setting")
     ls_iterations: int | None = _f(None, "MuJoCo line-search iterations; null keeps Brax's per-env setting")
-    ctrl_cost_on: str = _f(
-        "y",
-        "where the env's control cost is charged: y (the actuator output, as the env sees it) or u (the policy's "
-        "action before the actuator; same dynamics)",
-    )
+    ctrl_cost_on: str = _f("y", "where the control cost is charged: y (actuator output) or u (the action before it)")
     oracle_map: bool = _f(False, "a fixed map of the action range onto the actuator's effective one (a ceiling)")
     # --- run
     algo: str = _f("mnse", "algorithm")
