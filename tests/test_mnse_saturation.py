@@ -7,6 +7,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from experiments import metaworld, mnse_saturation
@@ -56,3 +57,23 @@ def test_two_configurations_merge_into_one_summary(tmp_path):
     assert mnse["config"]["ctrl_cost_on"] == "u" and mnse["config"]["mnse"]["theta_estimator"] == "model"
     assert mnse["slope_min"] is not None and sac["slope_min"] is None  # the map's slopes are MNSE's alone
     assert (tmp_path / "ant_u_mnse" / "metrics.jsonl").is_file()
+
+
+def test_objective_table_reads_runs_at_a_common_step(tmp_path):
+    """experiments.objective_table on the committed CPU pilot: the last evaluation at or before the step, its chunk's
+    diagnostics, SAC's applied entropy from its policy entropy; a run without such an evaluation is one error line."""
+    from experiments import objective_table
+
+    pilot = ROOT / "results" / "mnse_saturation_cpu_pilot"
+    out = tmp_path / "table.md"
+    rows = objective_table.main(
+        ["--at-steps", "170000", "--out", str(out), f"sac={pilot / 'ant_u_sac'}", f"mnse={pilot / 'ant_u_mnse'}"]
+    )
+    assert rows["sac"]["env_steps"] == rows["mnse"]["env_steps"] == 161792
+    np.testing.assert_allclose(rows["sac"]["eval/episode_return"], [77.805, 71.845], atol=1e-3)
+    assert rows["sac"]["applied_entropy"] == rows["sac"]["entropy"] and rows["sac"]["slope_min"] is None
+    assert min(rows["mnse"]["slope_min"]) < 0.2 < 5 < max(rows["mnse"]["slope_max"])
+    assert out.read_text().count("\n") == 4 and json.loads(out.with_suffix(".json").read_text())["at_steps"] == 170000
+    cmd = [sys.executable, "-m", "experiments.objective_table", "--at-steps", "10", f"sac={pilot / 'ant_u_sac'}"]
+    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 2 and "no evaluation at or before env step 10" in proc.stderr
