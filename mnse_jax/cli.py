@@ -13,6 +13,7 @@ import textwrap
 from pathlib import Path
 from typing import Any
 
+import yaml
 from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
@@ -106,11 +107,27 @@ def _split(arg: str) -> tuple[str, str]:
             f"unknown key {key!r}; allowed keys: {', '.join(FIELDS)}, and dotted keys of the sections "
             f"{', '.join(SECTIONS)} (see --help)"
         )
-    return key, _whole_number(value) if key == "total_steps" else value
+    return key, _whole_number(value) if _kind(key) in ("int", "int | None") else value
+
+
+def _kind(key: str) -> str:
+    """The declared type of a top-level or dotted key, as written in its dataclass (e.g. `str | None`)."""
+    section, dot, name = key.partition(".")
+    return str((section_fields(section)[name] if dot else FIELDS[key]).type).replace("typing.", "")
+
+
+def _assign(cfg: DictConfig, key: str, value: str) -> DictConfig:
+    """`cfg` with `key=value` merged; a string-typed key gets the text as typed (YAML would read `off` / `yes` /
+    `true` as a boolean and `1e3` as a number), except `null` for an optional one."""
+    parsed = OmegaConf.from_dotlist([f"{key}={value}"])
+    if _kind(key) in ("str", "str | None") and not isinstance(OmegaConf.select(parsed, key), str | None):
+        OmegaConf.update(parsed, key, value, merge=False)
+    return OmegaConf.merge(cfg, parsed)  # type: ignore[return-value]
 
 
 def _whole_number(value: str) -> str:
-    """`1e6` / `2.5e5` -> `1000000` / `250000` (how step counts are written); anything else unchanged."""
+    """`1e6` / `2.5e5` -> `1000000` / `250000` (how step counts are written), for every integer key; anything else
+    (`1.5`, `nan`) unchanged, to be refused as not an integer."""
     try:
         number = float(value)
     except ValueError:
@@ -119,8 +136,7 @@ def _whole_number(value: str) -> str:
 
 
 def _expected(key: str) -> str:
-    section, dot, name = key.partition(".")
-    return _type_name((section_fields(section)[name] if dot else FIELDS[key]).type)
+    return _type_name(_kind(key))
 
 
 def _algo(name: str) -> algorithms.Algorithm:
@@ -135,7 +151,14 @@ def saved_values(run_dir: str | Path) -> dict[str, Any]:
     path = Path(run_dir) / CONFIG_FILE
     if not path.is_file():
         raise FileNotFoundError(f"resume={str(run_dir)!r} has no {CONFIG_FILE}; allowed: a run directory")
-    saved = OmegaConf.to_container(OmegaConf.load(path))
+    try:
+        saved = OmegaConf.to_container(OmegaConf.load(path))
+    except (yaml.YAMLError, UnicodeDecodeError, OSError, OmegaConfBaseException) as err:
+        first = (str(err).strip().splitlines() or [type(err).__name__])[0][:160]
+        raise ConfigError(
+            f"resume={str(run_dir)!r}: its {CONFIG_FILE} does not read as YAML ({first}); allowed: the file as the "
+            "run wrote it (the checkpoints are unchanged), or a new run_dir"
+        ) from None
     if not isinstance(saved, dict):
         raise ConfigError(f"resume={str(run_dir)!r}: its {CONFIG_FILE} is not a mapping of keys to values")
     if is_old_form(saved):
@@ -209,7 +232,7 @@ def parse_args(argv: list[str]) -> TrainConfig:
         cfg = _merge(cfg, {**preset_values(preset, algo), "preset": preset}, f"preset={preset}")
     for key, value in pairs:
         try:
-            cfg = OmegaConf.merge(cfg, OmegaConf.from_dotlist([f"{key}={value}"]))  # type: ignore[assignment]
+            cfg = _assign(cfg, key, value)
         except OmegaConfBaseException as err:
             raise ConfigError(f"{key}={value!r} is not a valid {_expected(key)}") from err
     return _to_config(cfg)

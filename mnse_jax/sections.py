@@ -7,8 +7,12 @@ keys. Which sections an algorithm reads is `mnse_jax.algorithms.ALGORITHMS[algo]
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 from typing import Any
+
+INT32_MAX = 2**31 - 1  # the compiled programs count and index in int32
+FLOAT32_MAX = 3.4028234663852886e38  # the programs compute in float32: a larger number is inf there
 
 
 class ConfigError(ValueError):
@@ -32,6 +36,32 @@ def positive(name: str, value: float, *, zero_ok: bool = False) -> None:
         raise ConfigError(f"{name}={value!r} is out of range; allowed: {bound}")
 
 
+def _float32(v: float) -> bool:
+    try:
+        return math.isfinite(v) and abs(float(v)) <= FLOAT32_MAX
+    except OverflowError:  # an integer beyond float64's range
+        return False
+
+
+def check_numbers(obj: Any, prefix: str = "", bounds: dict[str, int] | None = None) -> None:
+    """ConfigError for the first number field of the dataclass `obj` that is not finite or is out of range.
+
+    Generic over the declared types (every float, int and list-of-numbers field, present or added later): a float
+    must be finite and within float32's range, an integer within int32's (`bounds` gives other limits by name).
+    Run before any other check, so that no later check or computation meets a NaN or an overflowing integer.
+    """
+    for f in dataclasses.fields(obj):
+        value, kind = getattr(obj, f.name), str(f.type)
+        values = value if isinstance(value, tuple | list) else (value,)
+        numbers = [v for v in values if isinstance(v, int | float) and not isinstance(v, bool)]
+        key, shown = f"{prefix}{f.name}", list(value) if isinstance(value, tuple) else value
+        if "float" in kind and not all(_float32(v) for v in numbers):
+            raise ConfigError(f"{key}={shown!r} is not a finite float32 number; allowed: finite, |x| <= 3.4e38")
+        limit = (bounds or {}).get(f.name, INT32_MAX)
+        if "int" in kind and "float" not in kind and any(not -limit - 1 <= v <= limit for v in numbers):
+            raise ConfigError(f"{key}={shown!r} is out of range; allowed: an integer <= {limit}")
+
+
 def widths(name: str, value: tuple[int, ...]) -> None:
     """ConfigError unless `value` is a non-empty list of positive layer widths."""
     if not value or any(int(h) <= 0 for h in value):
@@ -44,6 +74,7 @@ class Section:
     name = ""
 
     def __post_init__(self) -> None:
+        check_numbers(self, f"{self.name}.")  # every number field, before the section's own checks
         self.validate()
 
     def validate(self) -> None:

@@ -7,11 +7,13 @@ from typing import TYPE_CHECKING, Any
 from mnse_jax import algorithms
 from mnse_jax.algorithms import ALGO_NAMES
 from mnse_jax.presets import PRESETS, preset_algos
-from mnse_jax.sections import SECTIONS, ConfigError, allowed, positive, section_fields, widths
+from mnse_jax.sections import SECTIONS, ConfigError, allowed, check_numbers, positive, section_fields, widths
 
 if TYPE_CHECKING:
     from mnse_jax.config import TrainConfig
 
+MAX_STEPS = 2**31 - 2**20  # env_steps and updates are int32 counters of the compiled program
+SEED_MAX = 2**32 - 1  # jax.random.PRNGKey keeps 32 bits of a seed (without x64): a larger one aliases a smaller
 BACKENDS = ("mjx", "generalized", "positional", "spring")
 ACTIVATIONS = ("relu", "tanh", "silu", "elu")
 
@@ -53,6 +55,13 @@ def validate(c: TrainConfig) -> None:
     env's time limit."""
     from mnse_jax.envs import ACTUATORS, ENV_NAMES  # late import: envs imports brax
 
+    if isinstance(c.total_steps, int) and c.total_steps > MAX_STEPS:
+        raise ConfigError(f"total_steps={c.total_steps} is out of range; allowed: <= {MAX_STEPS} per seed")
+    check_numbers(c, bounds={"seed": SEED_MAX})  # NaN, inf, overflowing integers: before anything computes
+    if isinstance(c.seed, int) and isinstance(c.seeds, int) and c.seed + c.seeds - 1 > SEED_MAX:
+        raise ConfigError(
+            f"seed={c.seed} with seeds={c.seeds} is out of range; allowed: seed + seeds - 1 <= {SEED_MAX}"
+        )
     allowed("env", c.env, ENV_NAMES)
     allowed("actuator", c.actuator, ("default", *ACTUATORS))
     allowed("algo", c.algo, ALGO_NAMES)
@@ -84,8 +93,6 @@ def validate(c: TrainConfig) -> None:
         positive(name, getattr(c, name))
     for name in ("learning_starts", "seed"):
         positive(name, getattr(c, name), zero_ok=True)
-    if c.total_steps > 2**31 - 2**20:  # env_steps and updates are int32 counters of the compiled program
-        raise ConfigError(f"total_steps={c.total_steps} is out of range; allowed: <= {2**31 - 2**20} per seed")
     if c.compile_cache is not None and not c.compile_cache.strip():
         raise ConfigError(f"compile_cache={c.compile_cache!r} is invalid; allowed: a directory path or null")
     for name in ("solver_iterations", "ls_iterations"):
