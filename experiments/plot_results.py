@@ -53,9 +53,35 @@ def main(folder: Path) -> Path:
         title = f"{folder.parent.name}/{folder.name}: {summary['config']['algo']} bonus sweep"
         return plot_learning_curves(runs, folder / "learning_curves.png", title=title, band="minmax")
     runs = {p.parent.name: p for p in sorted(folder.glob("*/metrics.jsonl"))}
+    if not runs:
+        raise ValueError("it holds no brax_metrics.jsonl, no bonus sweep and no <name>/metrics.jsonl")
     return plot_learning_curves(runs, folder / "learning_curves.png", title=folder.name)
 
 
+def cli(argv: list[str]) -> int:
+    """Plot each folder given; a folder that is missing or holds no metrics is one line on stderr and exit 2."""
+    if not argv:
+        print("usage: python -m experiments.plot_results FOLDER [FOLDER ...]", file=sys.stderr)
+        return 2
+    for arg in argv:
+        folder = Path(arg)
+        if not folder.is_dir():
+            print(
+                f"error: {arg!r} is not a folder; allowed: a result folder (e.g. results/ant_sac_vs_brax)",
+                file=sys.stderr,
+            )
+            return 2
+        try:
+            print(main(folder))
+        except (ValueError, KeyError, OSError) as err:  # no metrics files, a corrupt line, a partial summary.json
+            first = (str(err).strip().splitlines() or [type(err).__name__])[0][:300]
+            print(
+                f"error: {arg!r} cannot be plotted: {first}; allowed: a result folder",
+                file=sys.stderr,
+            )
+            return 2
+    return 0
+
+
 if __name__ == "__main__":
-    for arg in sys.argv[1:]:
-        print(main(Path(arg)))
+    sys.exit(cli(sys.argv[1:]))

@@ -11,8 +11,9 @@ the saved impl), Python scalars. Containers: dicts, lists, tuples, None, `flax.s
 states, brax `State`.
 
 `restore_newest` resumes from the newest checkpoint that restores: a damaged one (a truncated array file or
-metadata, a half-deleted folder) is reported in one line and moved to `<directory>.damaged/<step>` (kept for
-inspection, out of the way of later saves), and the next older one is tried.
+metadata, a half-deleted folder) is reported in one line and moved to `<directory>.damaged/<step>` (or `<step>.1`,
+... if that step was damaged before: `mnse_jax.damaged`), kept for inspection, out of the way of later saves, and
+the next older one is tried.
 
 Restore checks the target against the checkpoint's own metadata and raises ValueError on any missing / extra
 leaf or shape / dtype difference, because orbax would silently cast dtypes (e.g. a float32 checkpoint restored
@@ -24,6 +25,7 @@ device buffers) and writes in a background thread; the next `save`, `wait_until_
 
 from __future__ import annotations
 
+import logging
 import operator
 from collections.abc import Callable
 from pathlib import Path
@@ -36,6 +38,7 @@ import orbax.checkpoint as ocp
 from orbax.checkpoint import checkpoint_managers
 from orbax.checkpoint.checkpoint_manager import DEFAULT_ITEM_NAME
 
+from mnse_jax.damaged import aside_path, describe
 from mnse_jax.metrics import to_jsonable
 
 __all__ = ["CheckpointMismatch", "Checkpointer"]
@@ -103,12 +106,17 @@ class Checkpointer:
             create=True,
         )
         # Registering the handler up front lets a fresh manager read item metadata before any save / restore.
+        self.max_to_keep = max_to_keep
+        self._options = options
+        self._mgr = self._open()
+
+    def _open(self) -> ocp.CheckpointManager:
+        """A manager of `directory`; the handler registered up front lets it read item metadata before any save."""
         registry = ocp.handlers.DefaultCheckpointHandlerRegistry()
         handler = ocp.StandardCheckpointHandler()
         registry.add(DEFAULT_ITEM_NAME, ocp.args.StandardSave, handler)
         registry.add(DEFAULT_ITEM_NAME, ocp.args.StandardRestore, handler)
-        self.max_to_keep = max_to_keep
-        self._mgr = ocp.CheckpointManager(self.directory, options=options, handler_registry=registry)
+        return ocp.CheckpointManager(self.directory, options=self._options, handler_registry=registry)
 
     # ------------------------------------------------------------------------------------------- queries
     def all_steps(self) -> list[int]:
@@ -190,21 +198,28 @@ class Checkpointer:
         moved), ValueError if no checkpoint restores.
         """
         self.wait_until_finished()
-        for step in reversed(self.all_steps()):
-            try:
-                return step, self.restore(step, abstract_state)
-            except CheckpointMismatch as err:
-                if self._readable(step):
-                    raise
-                cause = err
-            except Exception as err:
-                cause = err
-            aside = self.directory.with_name(self.directory.name + ".damaged") / str(step)
-            aside.parent.mkdir(parents=True, exist_ok=True)
-            (self.directory / str(step)).rename(aside)
-            self._mgr.reload()
-            first = str(cause).strip().splitlines()[0][:200] if str(cause).strip() else type(cause).__name__
-            report(f"warning: checkpoint {step} in {self.directory} does not restore ({first}); moved to {aside}")
+        absl = logging.getLogger("absl")
+        level = absl.level
+        absl.setLevel(logging.ERROR)  # orbax's warnings about a damaged step: the one line below says it
+        try:
+            for step in reversed(self.all_steps()):
+                try:
+                    return step, self.restore(step, abstract_state)
+                except CheckpointMismatch as err:
+                    if self._readable(step):
+                        raise
+                    cause: Exception = err
+                except Exception as err:
+                    cause = err
+                aside = aside_path(self.directory, step)
+                aside.parent.mkdir(parents=True, exist_ok=True)
+                (self.directory / str(step)).rename(aside)
+                self._mgr.close()  # a fresh manager: a reloaded one misreads the older steps' item metadata
+                self._mgr = self._open()
+                why = describe(cause)
+                report(f"warning: checkpoint {step} in {self.directory} does not restore ({why}); moved to {aside}")
+        finally:
+            absl.setLevel(level)
         raise ValueError(f"no checkpoint in {self.directory} restores")
 
     def _readable(self, step: int) -> bool:

@@ -26,9 +26,10 @@ from mnse_jax.sections import section_fields
 from mnse_jax.validation import BACKENDS
 
 CONFIG_FILE = "config.yaml"  # a run directory's saved configuration (written by the host loop)
-# What `run` takes on resume: keys that do not change what the run computes.
+# What `run` takes on resume: the run's length and keys that do not change what the run computes (docs/failures.md).
 RESUMABLE = frozenset(
-    {"resume", "total_steps", "progress", "compile_cache", "parallel_compile", "devices", "distributed"}
+    {"resume", "total_steps", "eval_every", "checkpoint_every", "progress", "compile_cache", "parallel_compile"}
+    | {"devices", "distributed"}
 )
 
 

@@ -19,6 +19,7 @@ when a statistic is first computed, not with this module.
 from __future__ import annotations
 
 import contextlib
+import warnings
 from collections.abc import Callable, Iterator, Mapping
 from typing import Any
 
@@ -47,11 +48,14 @@ def _matrix(x: Any) -> np.ndarray:
 @contextlib.contextmanager
 def _seeded(seed: int) -> Iterator[np.random.RandomState]:
     """NumPy's global generator seeded with `seed` (rliable's stratified bootstrap draws from it), then restored;
-    yields a RandomState of `seed` for rliable's `random_state` arguments."""
+    yields a RandomState of `seed` for rliable's `random_state` arguments. arch's FutureWarning about rliable's
+    `random_state` argument (rliable 1.2.0 passes it; nothing here can change that) is muted meanwhile."""
     saved = np.random.get_state()
     np.random.seed(seed)
     try:
-        yield np.random.RandomState(seed)
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="random_state is deprecated", category=FutureWarning)
+            yield np.random.RandomState(seed)
     finally:
         np.random.set_state(saved)
 

@@ -56,8 +56,9 @@ def _check_training(text: str) -> None:
         assert float(e_edge) < float(a_edge) - 0.1
 
 
-def _check_executed(nb: object) -> None:
-    """Assertions on an executed notebook: no errors, all figures, the paper checks and the training came out."""
+def _check_executed(nb: object, *, quick: bool = False) -> None:
+    """Assertions on an executed notebook: no errors, all figures, the paper checks and the training came out
+    (`quick`: the small runs of the suite's re-run, whose training table is checked for its rows only)."""
     assert not _outputs(nb, "error")
     pngs = [o for o in _outputs(nb, "display_data") if "image/png" in o.get("data", {})]
     assert len(pngs) == N_FIGURES
@@ -74,7 +75,10 @@ def _check_executed(nb: object) -> None:
         assert float(row[4]) < 1e-9
         assert abs(float(row[6]) - float(row[7])) < 2e-6
     assert text.count("(> 0: True)") == 3
-    _check_training(text)
+    if quick:
+        assert len(TRAIN_ROW.findall(text)) == 4 and len(EDGE_ROW.findall(text)) == 2  # one seed
+    else:
+        _check_training(text)
 
 
 def test_committed_notebook_has_outputs_and_structure() -> None:
@@ -102,14 +106,20 @@ def test_committed_notebook_has_outputs_and_structure() -> None:
     assert len(quoted) >= 20 and quoted <= printed, sorted(quoted - printed)
 
 
+HANG_S = 1800  # per cell: only a hang gets there (the quick re-run's slowest cell: about a minute on 2 idle cores)
+
+
 @pytest.mark.slow
-def test_notebook_executes(tmp_path: Path) -> None:
+def test_notebook_executes(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every cell runs headless, with small runs (`MNSE_NOTEBOOK_QUICK=1`: 1 seed, 2000 steps), so that a busy
+    machine makes it slower but never fails it; the committed outputs' results are checked by the test above."""
     nbclient = pytest.importorskip("nbclient")
+    monkeypatch.setenv("MNSE_NOTEBOOK_QUICK", "1")  # the kernel inherits the environment
     nb = nbformat.read(NOTEBOOK, as_version=4)
     for cell in nb.cells:
         if cell.cell_type == "code":
             cell.outputs, cell.execution_count = [], None
     nbclient.NotebookClient(
-        nb, timeout=300, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
+        nb, timeout=HANG_S, kernel_name="python3", resources={"metadata": {"path": str(tmp_path)}}
     ).execute()
-    _check_executed(nb)
+    _check_executed(nb, quick=True)

@@ -97,13 +97,35 @@ def mark(record: dict[str, Any], seeds: int) -> dict[int, list[str]]:
     return dict(sorted(bad.items()))
 
 
-def stop_if_diverged(bad: dict[int, list[str]], record: dict[str, Any], run_dir: Path, last_good: int | None) -> None:
-    """Raise `Diverged` (one line: seed(s), quantity, env step, the last good checkpoint) if any seed diverged."""
+def run_names(labels: dict[str, Any], runs: int) -> list[str]:
+    """Each run's seed as the metrics rows' `run_seed` says, with its sweep value in a sweep ("5", "0 (eap 0.4)")."""
+    per = {k: v if isinstance(v, list) else [v] * runs for k, v in labels.items()}
+    seeds = per.get("run_seed", list(range(runs)))
+    swept = [k for k, v in per.items() if k != "run_seed" and len(set(v)) > 1]
+    extra = lambda i: ", ".join(f"{k.removeprefix('run_')} {per[k][i]:g}" for k in swept)
+    return [f"{seeds[i]} ({extra(i)})" if swept else f"{seeds[i]}" for i in range(runs)]
+
+
+def stop_if_diverged(
+    bad: dict[int, list[str]],
+    record: dict[str, Any],
+    run_dir: Path,
+    last_good: int | None,
+    labels: dict[str, Any] | None = None,
+) -> None:
+    """Raise `Diverged` (one line: seed(s), quantity, env step, the last good checkpoint) if any run diverged.
+
+    `bad` is keyed by run index; `labels` (`TrainConfig.run_labels`) turn the indices into the seeds (and sweep
+    values) that the metrics rows show; without them the indices are shown.
+    """
     if not bad:
         return
-    seed, names = next(iter(bad.items()))
+    first, names = next(iter(bad.items()))
+    runs = max(bad) + 1 if labels is None else len(labels["run_seed"]) if isinstance(labels["run_seed"], list) else 1
+    name = run_names(labels or {}, runs)
+    seed = name[first]
     more = f" (+{len(names) - 1} more: see 'nonfinite' in metrics.jsonl)" if len(names) > 1 else ""
-    seeds = f"seed {seed}" if len(bad) == 1 else f"seeds {', '.join(map(str, bad))} (first: seed {seed})"
+    seeds = f"seed {seed}" if len(bad) == 1 else f"seeds {', '.join(name[i] for i in bad)} (first: seed {seed})"
     kept = (
         f"the last good checkpoint is chunk {last_good} in {run_dir / 'checkpoints'} (resume={str(run_dir)!r} "
         "restarts there and, being deterministic, diverges again: change the configuration in a new run)"

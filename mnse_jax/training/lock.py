@@ -4,8 +4,9 @@ The lock is the kernel's (`fcntl.flock`) on an open file, so it goes away with t
 (return, exception, `kill -9`): a lock file left by a killed run is never stale, the next run takes it over. The
 file records the holder's pid, host and start time, which a second run names in its one-line refusal. On a file
 system without `flock` (some network mounts) the recorded pid and host decide: a live pid on this host holds the
-directory, anything else is stale and taken over. The file itself is never deleted (deleting it would let two
-runs lock two different files of the same name).
+directory, anything else is stale and taken over. A running run never deletes the file; a start that fails before
+writing anything removes the lock file it created (`training.rundir`), while still holding it, and a run that then
+finds it holds a removed file locks the new one, so two runs never hold two files of the same name.
 """
 
 from __future__ import annotations
@@ -62,10 +63,22 @@ class RunLock:
             "another run_dir"
         )
 
+    def _unlinked(self) -> bool:
+        """Whether the file this lock holds is no longer `path` (a failed start removed it meanwhile)."""
+        try:
+            now, held = os.stat(self.path), os.fstat(self._fd)  # type: ignore[arg-type]
+        except FileNotFoundError:
+            return True
+        return (now.st_dev, now.st_ino) != (held.st_dev, held.st_ino)
+
     def acquire(self) -> None:
         self._fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
         try:
             fcntl.flock(self._fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            if self._unlinked():  # locked a removed file: lock the one that is there now
+                os.close(self._fd)
+                self.acquire()
+                return
         except BlockingIOError:
             self._refuse(self._holder())
         except OSError as err:  # no flock here: fall back on the recorded pid and host

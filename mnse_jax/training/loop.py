@@ -24,11 +24,12 @@ from mnse_jax.cli import CONFIG_FILE, load_saved_config, save_config
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.interrupt import GracefulInterrupt
 from mnse_jax.metrics import MetricsWriter, drop_records_after, read_metrics
-from mnse_jax.training import distributed, guard, make_trainer
+from mnse_jax.training import distributed, guard, make_trainer, rundir
 from mnse_jax.training.base import LoopState, Trainer
 from mnse_jax.training.failures import run_errors, start_errors
-from mnse_jax.training.lock import RunLock
+from mnse_jax.training.memory import check_fits
 from mnse_jax.training.programs import compile_ahead, parallel_compile_on
+from mnse_jax.training.resume import check_same_run, resumed_config, run_record
 from mnse_jax.training.sharding import Layout
 
 METRICS_FILE = "metrics.jsonl"
@@ -50,30 +51,6 @@ def default_run_dir(config: TrainConfig) -> Path:
 
 
 load_config = load_saved_config  # a run directory's config.yaml (an earlier flat one translated)
-
-
-def resumed_config(saved: TrainConfig, given: TrainConfig, resume_dir: Path) -> TrainConfig:
-    """The saved configuration, with the new `total_steps`, `progress`, `compile_cache` and `parallel_compile`.
-
-    The replay capacity is part of the saved state, so it is kept: a run extended on resume keeps the buffer it
-    was started with (capacity = min(buffer_size, total steps) of the original run).
-    """
-    config = saved.replace(
-        total_steps=given.total_steps,
-        progress=given.progress,
-        compile_cache=given.compile_cache,
-        parallel_compile=given.parallel_compile,
-        devices=given.devices,
-        distributed=given.distributed,
-        resume=str(resume_dir),
-        buffer_size=saved.buffer_capacity,
-    )
-    if config.buffer_capacity != saved.buffer_capacity:
-        raise ConfigError(
-            f"total_steps={given.total_steps} would shrink the saved run's replay buffer; allowed: total_steps >= "
-            f"{saved.buffer_capacity} with resume={str(resume_dir)!r}"
-        )
-    return config
 
 
 def enable_compile_cache(path: str | None) -> bool:
@@ -140,32 +117,36 @@ def run(
         raise ConfigError("distributed runs need run_dir=DIR (one directory that every host sees)")
     enable_compile_cache(config.compile_cache)  # also on resume: the command line's value, as resumed_config keeps
     resume_dir = Path(config.resume) if config.resume else None
-    if resume_dir is not None:
+    if resume_dir is not None:  # every check that reads the directory comes before anything writes it
         config = resumed_config(load_config(resume_dir), config, resume_dir)
+        check_same_run(config, resume_dir)
+        rundir.check_metrics(resume_dir)
         run_dir = resume_dir
     run_dir = Path(run_dir or config.run_dir or default_run_dir(config))
-    with start_errors(run_dir):
-        run_dir.mkdir(parents=True, exist_ok=True)
-        lock = RunLock(run_dir) if distributed.is_primary() else None  # process 0 holds it for all
-        if lock is not None:
-            lock.acquire()
-    try:
-        return _run_locked(config, run_dir, resume_dir, max_chunks, trainer)
-    finally:
-        if lock is not None:
-            lock.release()
+    if resume_dir is None:
+        rundir.refuse_existing(run_dir)  # again under the lock, against a run that started meanwhile
+    trainer = trainer or make_trainer(config)
+    check_fits(config, trainer)
+    with rundir.claim(run_dir, primary=distributed.is_primary()):
+        if resume_dir is None:
+            rundir.refuse_existing(run_dir)
+        with start_errors(run_dir):
+            ckpt = Checkpointer(run_dir / "checkpoints")
+        try:
+            return _run_locked(config, run_dir, resume_dir, max_chunks, trainer, ckpt)
+        finally:
+            with contextlib.suppress(Exception):  # a failed save must not hide the error that ended the run
+                ckpt.close()
 
 
 def _run_locked(
-    config: TrainConfig, run_dir: Path, resume_dir: Path | None, max_chunks: int | None, trainer: Trainer | None
+    config: TrainConfig,
+    run_dir: Path,
+    resume_dir: Path | None,
+    max_chunks: int | None,
+    trainer: Trainer,
+    ckpt: Checkpointer,
 ) -> RunResult:
-    if resume_dir is None and (run_dir / METRICS_FILE).exists():
-        raise ConfigError(
-            f"run_dir={str(run_dir)!r} already holds a run; allowed: resume={str(run_dir)!r} or a new run_dir"
-        )
-    trainer = trainer or make_trainer(config)
-    with start_errors(run_dir):
-        ckpt = Checkpointer(run_dir / "checkpoints")
     restoring = resume_dir is not None and ckpt.latest_step() is not None
     layout = Layout.of(config)
     if restoring:
@@ -200,7 +181,7 @@ def _run_locked(
             layout.write(run_dir)
         writer = MetricsWriter(run_dir / METRICS_FILE) if primary else _NoWriter()
     bar = _progress(config, config.env_steps_after(start_chunk)) if primary else None
-    saved_layout = {"layout": layout.record()}
+    saved_layout = {"layout": layout.record(), "config": run_record(config)}  # what a resume compares
     labels = config.run_labels  # run_seed, run_eap, ...: the same in every row
     interrupted = False
     chunks_done = saved_chunk = start_chunk
@@ -222,7 +203,7 @@ def _run_locked(
                     record.update(_host(layout.host_metrics(fns.evaluate(state)), seeds))
                 diverged = guard.mark(record, seeds)
                 writer.write({"chunk": chunk + 1, **labels, **record})
-                guard.stop_if_diverged(diverged, record, run_dir, ckpt.latest_step())
+                guard.stop_if_diverged(diverged, record, run_dir, ckpt.latest_step(), config.run_labels)
                 chunks_done = chunk + 1
                 if bar is not None:
                     bar.update(config.chunk_env_steps)
@@ -240,8 +221,6 @@ def _run_locked(
     finally:
         if bar is not None:
             bar.close()
-        with contextlib.suppress(Exception):  # a failed save must not hide the error that ended the run
-            ckpt.close()
     if primary:
         _plot(run_dir)
     return RunResult(

@@ -162,6 +162,12 @@ class Layout:
         now = self.record()
         if all(before.get(k) == now[k] for k in _COMPARED):
             return
+        if all(before.get(k) == now[k] for k in ("processes", "devices")):  # same devices: another run count
+            raise ConfigError(
+                f"resume={str(resume_dir)!r}: its checkpoints hold {before.get('runs', before['padded_runs'])} "
+                f"run(s), config.yaml gives {now['runs']} (seeds, times the values of a sweep); allowed: the saved "
+                "seeds (and sweep), or a new run_dir"
+            )
         show = lambda r: f"{r['processes']} process(es) x {r['devices'] // r['processes']} device(s)"
         raise ConfigError(
             f"resume={str(resume_dir)!r} was laid out over {show(before)} ({before['padded_runs']} runs with "
