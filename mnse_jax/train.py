@@ -22,12 +22,14 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         config = parse_args(argv)
-        from mnse_jax.training.failures import RunFailure, interrupted_status
+        from mnse_jax.training.failures import FileSystemFailure, RunFailure, interrupted_status, mute_write_noise
         from mnse_jax.training.loop import run  # late import: jax and brax load only for a real run
 
         try:
             result = run(config)
         except RunFailure as err:
+            if isinstance(err, FileSystemFailure):
+                mute_write_noise()  # the failed write's background tasks echo it until the process ends
             print(f"error: {err}", file=sys.stderr)
             return err.exit_status
     except (ConfigError, FileNotFoundError) as err:

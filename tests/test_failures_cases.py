@@ -81,6 +81,22 @@ def test_a_failed_start_leaves_nothing_behind(tmp_path, capfd):
     assert not run_dir.exists()
 
 
+def test_a_lock_on_a_removed_file_is_seen():
+    """What makes removing a failed start's lock file safe: a holder can tell that its file is gone."""
+    import os
+    import tempfile
+
+    from mnse_jax.training.lock import RunLock
+
+    with tempfile.TemporaryDirectory() as d:
+        lock = RunLock(d)
+        lock.acquire()
+        assert not lock._unlinked()
+        os.unlink(lock.path)
+        assert lock._unlinked()
+        lock.release()
+
+
 def test_a_failed_start_in_an_existing_empty_directory_keeps_the_directory(tmp_path, capfd):
     refused(capfd, [*ARGS, "devices=2", f"run_dir={tmp_path}"])
     assert list(tmp_path.iterdir()) == []

@@ -17,9 +17,12 @@ import errno
 import logging
 import os
 import shutil
+import sys
+import warnings
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import Any
 
 from mnse_jax.config import ConfigError
 
@@ -93,6 +96,32 @@ def start_errors(run_dir: Path) -> Iterator[None]:
         ) from err
 
 
+def _is_write_noise(unraisable: Any) -> bool:
+    """Whether an unraisable exception is the echo of a failed background write (orbax / tensorstore callbacks
+    reaching an event loop that the failed save already closed, or the write's own file-system error)."""
+    exc = unraisable.exc_value
+    closed = isinstance(exc, RuntimeError) and "Event loop is closed" in str(exc)
+    return exc is not None and (closed or os_cause(exc) is not None)
+
+
+def mute_write_noise() -> Callable[[], None]:
+    """Silence what a failed checkpoint write echoes besides its error: asyncio's "Task exception was never
+    retrieved" logs, the "Event loop is closed" callbacks (`sys.unraisablehook`), "coroutine was never awaited"
+    warnings (filtered until the caller's `warnings.catch_warnings` ends, or the process). Returns the function that
+    restores the logger and the hook (`train.main` never calls it: after exit 4 the process ends)."""
+    asyncio_log, hook = logging.getLogger("asyncio"), sys.unraisablehook
+    level = asyncio_log.level
+    asyncio_log.setLevel(logging.CRITICAL)
+    sys.unraisablehook = lambda u: None if _is_write_noise(u) else hook(u)
+    warnings.filterwarnings("ignore", message="coroutine .* was never awaited", category=RuntimeWarning)
+
+    def restore() -> None:
+        sys.unraisablehook = hook
+        asyncio_log.setLevel(level)
+
+    return restore
+
+
 @contextmanager
 def run_errors(run_dir: Path, checkpoints: Path, latest: Callable[[], int | None]) -> Iterator[None]:
     """File-system errors during training -> FileSystemFailure (exit 4); partial checkpoint folders removed.
@@ -104,6 +133,9 @@ def run_errors(run_dir: Path, checkpoints: Path, latest: Callable[[], int | None
     absl = logging.getLogger("absl")
     level = absl.level
     absl.setLevel(logging.CRITICAL)
+    caught = warnings.catch_warnings()
+    caught.__enter__()
+    restore = mute_write_noise()
     try:
         yield
     except (RunFailure, ConfigError):
@@ -125,4 +157,6 @@ def run_errors(run_dir: Path, checkpoints: Path, latest: Callable[[], int | None
         where = f" ({cause[1]})" if cause[1] else ""
         raise FileSystemFailure(f"writing run_dir={str(run_dir)!r} failed: {cause[0]}{where}; {kept}") from err
     finally:
+        restore()
+        caught.__exit__(None, None, None)
         absl.setLevel(level)

@@ -124,12 +124,12 @@ def run(
         run_dir = resume_dir
     run_dir = Path(run_dir or config.run_dir or default_run_dir(config))
     if resume_dir is None:
-        rundir.refuse_existing(run_dir)  # again under the lock, against a run that started meanwhile
+        rundir.refuse_existing(run_dir)  # before anything is created
     trainer = trainer or make_trainer(config)
-    check_fits(config, trainer)
-    with rundir.claim(run_dir, primary=distributed.is_primary()):
+    check_fits(config, trainer)  # before anything compiles
+    with rundir.claim(run_dir, primary=distributed.is_primary()):  # a failed start removes what it created
         if resume_dir is None:
-            rundir.refuse_existing(run_dir)
+            rundir.refuse_existing(run_dir)  # again under the lock: a run that started meanwhile
         with start_errors(run_dir):
             ckpt = Checkpointer(run_dir / "checkpoints")
         try:
