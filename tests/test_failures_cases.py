@@ -255,3 +255,39 @@ def test_plot_results_on_a_missing_or_empty_folder_is_one_line(tmp_path, capfd):
     assert cli([str(tmp_path)]) == 2
     lines = [line for line in capfd.readouterr().err.splitlines() if line.strip()]
     assert len(lines) == 2 and all(line.startswith("error: ") for line in lines), lines
+
+
+# ------------------------------------------------------------------------------------------- extra output
+def test_a_failed_write_echoes_nothing_besides_its_error(capfd):
+    """What orbax's background tasks print after a failed save (exit 4) is muted; other unraisables still show."""
+    import logging
+    import sys
+    import types
+    import warnings
+
+    from mnse_jax.training.failures import mute_write_noise
+
+    hook = sys.unraisablehook
+    with warnings.catch_warnings():
+        restore = mute_write_noise()
+        try:
+            sys.unraisablehook(types.SimpleNamespace(exc_value=RuntimeError("Event loop is closed")))
+            logging.getLogger("asyncio").error("Task exception was never retrieved")
+            warnings.warn("coroutine 'write' was never awaited", RuntimeWarning, stacklevel=1)
+            assert capfd.readouterr().err == ""
+        finally:
+            restore()
+    assert sys.unraisablehook is hook
+
+
+def test_the_bootstrap_statistics_raise_no_warning():
+    import warnings
+
+    import numpy as np
+
+    from mnse_jax import stats
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        stats.aggregates({"a": np.linspace(0.0, 1.0, 5)})
+        stats.improvement(np.linspace(0.0, 1.0, 5), np.linspace(0.5, 1.5, 5))
