@@ -106,7 +106,7 @@ def test_committed_notebook_has_outputs_and_structure() -> None:
     assert len(quoted) >= 20 and quoted <= printed, sorted(quoted - printed)
 
 
-HANG_S = 1800  # per cell: only a hang gets there (the quick re-run's slowest cell: about a minute on 2 idle cores)
+HANG_S = 1800  # per cell: only a hang gets there (the whole quick re-run took 276 s on 2 busy, shared cores)
 
 
 @pytest.mark.slow
