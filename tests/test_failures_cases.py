@@ -273,6 +273,7 @@ def test_a_failed_write_echoes_nothing_besides_its_error(capfd):
         try:
             sys.unraisablehook(types.SimpleNamespace(exc_value=RuntimeError("Event loop is closed")))
             logging.getLogger("asyncio").error("Task exception was never retrieved")
+            logging.getLogger("absl").error("_SignalingThread.run() raised an exception")
             warnings.warn("coroutine 'write' was never awaited", RuntimeWarning, stacklevel=1)
             assert capfd.readouterr().err == ""
         finally:

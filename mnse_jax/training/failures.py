@@ -105,21 +105,35 @@ def _is_write_noise(unraisable: Any) -> bool:
 
 
 def mute_write_noise() -> Callable[[], None]:
-    """Silence what a failed checkpoint write echoes besides its error: asyncio's "Task exception was never
-    retrieved" logs, the "Event loop is closed" callbacks (`sys.unraisablehook`), "coroutine was never awaited"
-    warnings (filtered until the caller's `warnings.catch_warnings` ends, or the process). Returns the function that
-    restores the logger and the hook (`train.main` never calls it: after exit 4 the process ends)."""
-    asyncio_log, hook = logging.getLogger("asyncio"), sys.unraisablehook
-    level = asyncio_log.level
-    asyncio_log.setLevel(logging.CRITICAL)
+    """Silence what a failed checkpoint write echoes besides its error: orbax's error logs (a traceback per
+    background save thread, via absl), asyncio's "Task exception was never retrieved" logs, the "Event loop is
+    closed" callbacks (`sys.unraisablehook`), "coroutine was never awaited" warnings (filtered until the caller's
+    `warnings.catch_warnings` ends, or the process). Returns the function that restores the loggers and the hook
+    (`train.main` never calls it: after exit 4 the process ends, while the failed save's threads still finish)."""
+    loggers = [logging.getLogger(name) for name in ("absl", "asyncio")]
+    levels, hook = [log.level for log in loggers], sys.unraisablehook
+    for log in loggers:
+        log.setLevel(logging.CRITICAL)
     sys.unraisablehook = lambda u: None if _is_write_noise(u) else hook(u)
     warnings.filterwarnings("ignore", message="coroutine .* was never awaited", category=RuntimeWarning)
 
     def restore() -> None:
         sys.unraisablehook = hook
-        asyncio_log.setLevel(level)
+        for log, level in zip(loggers, levels, strict=True):
+            log.setLevel(level)
 
     return restore
+
+
+@contextmanager
+def quiet_writes() -> Iterator[None]:
+    """`mute_write_noise` for the body (also closing a checkpoint manager whose last save failed)."""
+    with warnings.catch_warnings():
+        restore = mute_write_noise()
+        try:
+            yield
+        finally:
+            restore()
 
 
 @contextmanager
@@ -127,17 +141,12 @@ def run_errors(run_dir: Path, checkpoints: Path, latest: Callable[[], int | None
     """File-system errors during training -> FileSystemFailure (exit 4); partial checkpoint folders removed.
 
     `latest()` gives the newest committed checkpoint step (named in the message as the one kept). Orbax's own error
-    logs (a traceback per background save thread) are muted meanwhile: an error it logs reaches the caller anyway,
-    as this one line or, if not a file-system error, as the exception with its traceback.
+    logs and the other echoes of a failed write are muted meanwhile (`mute_write_noise`): an error it logs reaches
+    the caller anyway, as this one line or, if not a file-system error, as the exception with its traceback.
     """
-    absl = logging.getLogger("absl")
-    level = absl.level
-    absl.setLevel(logging.CRITICAL)
-    caught = warnings.catch_warnings()
-    caught.__enter__()
-    restore = mute_write_noise()
     try:
-        yield
+        with quiet_writes():
+            yield
     except (RunFailure, ConfigError):
         raise
     except Exception as err:
@@ -156,7 +165,3 @@ def run_errors(run_dir: Path, checkpoints: Path, latest: Callable[[], int | None
         )
         where = f" ({cause[1]})" if cause[1] else ""
         raise FileSystemFailure(f"writing run_dir={str(run_dir)!r} failed: {cause[0]}{where}; {kept}") from err
-    finally:
-        restore()
-        caught.__exit__(None, None, None)
-        absl.setLevel(level)

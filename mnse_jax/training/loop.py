@@ -26,7 +26,7 @@ from mnse_jax.interrupt import GracefulInterrupt
 from mnse_jax.metrics import MetricsWriter, drop_records_after, read_metrics
 from mnse_jax.training import distributed, guard, make_trainer, rundir
 from mnse_jax.training.base import LoopState, Trainer
-from mnse_jax.training.failures import run_errors, start_errors
+from mnse_jax.training.failures import quiet_writes, run_errors, start_errors
 from mnse_jax.training.memory import check_fits
 from mnse_jax.training.programs import compile_ahead, parallel_compile_on
 from mnse_jax.training.resume import check_same_run, resumed_config, run_record
@@ -134,8 +134,8 @@ def run(
             ckpt = Checkpointer(run_dir / "checkpoints")
         try:
             return _run_locked(config, run_dir, resume_dir, max_chunks, trainer, ckpt)
-        finally:
-            with contextlib.suppress(Exception):  # a failed save must not hide the error that ended the run
+        finally:  # a failed save must not hide the error that ended the run, nor its threads echo it
+            with quiet_writes(), contextlib.suppress(Exception):
                 ckpt.close()
 
 
