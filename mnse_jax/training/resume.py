@@ -46,7 +46,11 @@ def run_record(config: TrainConfig) -> dict[str, Any]:
 
 
 def saved_record(checkpoints: Path) -> dict[str, Any] | None:
-    """The configuration record of the newest checkpoint whose metadata reads; None if none has one."""
+    """The configuration record of the newest checkpoint whose metadata reads; None if none has one.
+
+    Read from orbax's step metadata file as JSON, so that nothing (no checkpoint manager) touches the directory
+    before the checks pass.
+    """
     steps = sorted((int(p.name) for p in checkpoints.glob("*") if p.name.isdigit()), reverse=True)
     for step in steps:
         try:
