@@ -10,7 +10,11 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
+from mnse_jax.cpu_threads import limit_cpu_pool
+
 __version__ = "0.1.0"
+
+limit_cpu_pool()  # before JAX starts its CPU backend: see mnse_jax/cpu_threads.py (a LAPACK deadlock on the CPU)
 
 _LAZY = {
     "TrainConfig": ("mnse_jax.config", "TrainConfig"),

@@ -28,6 +28,7 @@ CONFIG_FILE = "config.yaml"  # a run directory's saved configuration (written by
 # What `run` takes on resume: keys that do not change what the run computes.
 RESUMABLE = frozenset(
     {"resume", "total_steps", "progress", "compile_cache", "parallel_compile", "devices", "distributed"}
+    | {"connect_timeout_s", "stall_timeout_s"}
 )
 
 

@@ -96,6 +96,8 @@ class TrainConfig:
         None, "devices the runs are sharded over: the first N local ones per process; null = all (docs/sharding.md)"
     )
     distributed: str = _f("off", "auto: join the cluster the environment describes (jax.distributed); off: one process")
+    connect_timeout_s: float = _f(300.0, "seconds distributed=auto waits for every process to join (then exit 2)")
+    stall_timeout_s: float | None = _f(1800.0, "seconds a chunk or evaluation may take (watchdog, exit 5); null = off")
     # --- learning (shared by the algorithms)
     batch_size: int = _f(256, "minibatch size of every gradient update")
     buffer_size: int = _f(1_000_000, "replay capacity per seed (capped at total_steps)")
@@ -139,7 +141,6 @@ class TrainConfig:
         env's own time limit follows a new `env` (`episode_length` unless set away from the old env's)."""
         return build(apply_overrides(follow_env(as_dict(self), changes), changes))
 
-    # --- runs trained together
     @property
     def _sweep(self) -> tuple[str, tuple[float, ...]] | None:
         if self.eaps is not None:  # the trainer's own sweep: leaf "eap" is the env states' info["eap"]
@@ -244,8 +245,7 @@ class TrainConfig:
         return min(self.buffer_size, self.total_env_steps)
 
 
-_TOP = {f.name: f for f in dataclasses.fields(TrainConfig) if f.name not in SECTIONS}
-"""The top-level (flat) fields, by name."""
+_TOP = {f.name: f for f in dataclasses.fields(TrainConfig) if f.name not in SECTIONS}  # the top-level fields, by name
 
 
 def as_dict(config: TrainConfig) -> dict[str, Any]:

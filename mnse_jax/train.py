@@ -1,7 +1,8 @@
 """Command line: `python -m mnse_jax.train env=ant eap=0.4 algo=mnse seeds=3` (see `--help`).
 
 Exit statuses (docs/failures.md): 0 finished, 2 bad input, 3 diverged, 4 file-system failure during the run,
-130 / 143 interrupted by SIGINT / SIGTERM after its checkpoint, 1 an unexpected error (a traceback).
+5 stalled (the `stall_timeout_s` watchdog), 130 / 143 interrupted by SIGINT / SIGTERM (after its checkpoint; at once
+during start-up or on a second signal), 1 an unexpected error (a traceback).
 """
 
 from __future__ import annotations
@@ -22,14 +23,18 @@ def main(argv: list[str] | None = None) -> int:
         return 0
     try:
         config = parse_args(argv)
+        from mnse_jax.interrupt import Interrupted
         from mnse_jax.training.failures import RunFailure, interrupted_status
         from mnse_jax.training.loop import run  # late import: jax and brax load only for a real run
 
         try:
-            result = run(config)
+            result = run(config, exit_on_signal=True)  # a signal before the first chunk: one line, exit at once
         except RunFailure as err:
             print(f"error: {err}", file=sys.stderr)
             return err.exit_status
+        except Interrupted as err:
+            print(err, file=sys.stderr)
+            return interrupted_status(err.signum)
     except (ConfigError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 from mnse_jax import algorithms
@@ -35,6 +36,17 @@ def _check_eaps(c: TrainConfig) -> None:
             raise ConfigError(f"eaps and {key} are both set; allowed: one sweep key at a time")
 
 
+def _check_timeouts(c: TrainConfig) -> None:
+    """`connect_timeout_s` and `stall_timeout_s` (null allowed): finite numbers of seconds > 0."""
+    for name, allow_null in (("connect_timeout_s", False), ("stall_timeout_s", True)):
+        value = getattr(c, name)
+        if value is None and allow_null:
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+            null = "null (off) or " if allow_null else ""
+            raise ConfigError(f"{name}={value!r} is invalid; allowed: {null}a finite number of seconds > 0")
+
+
 def follow_env(values: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
     """``values`` (a config as a dict) with ``episode_length`` reset to None (the env's) where ``changes`` picks
     another env and leaves ``episode_length`` alone, if it was the old env's own time limit."""
@@ -61,6 +73,7 @@ def validate(c: TrainConfig) -> None:
     allowed("ctrl_cost_on", c.ctrl_cost_on, ("y", "u"))
     allowed("preset", c.preset, tuple(PRESETS))
     allowed("distributed", c.distributed, ("auto", "off"))
+    _check_timeouts(c)
     if c.devices is not None and (isinstance(c.devices, bool) or not isinstance(c.devices, int) or c.devices < 1):
         raise ConfigError(f"devices={c.devices!r} is invalid; allowed: null (all local devices) or an integer >= 1")
     if not 0.0 < c.eap <= 1.0:

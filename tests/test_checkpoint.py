@@ -312,18 +312,22 @@ def sentinel_sigint() -> Any:
         signal.signal(signal.SIGINT, previous)
 
 
-def test_graceful_interrupt_first_sets_flag_second_raises(sentinel_sigint: Any, capsys: Any) -> None:
+def test_graceful_interrupt_first_sets_flag_second_exits(sentinel_sigint: Any, capsys: Any) -> None:
     sentinel, calls = sentinel_sigint
-    with GracefulInterrupt() as stop:
+    exits: list[tuple[str, int]] = []
+    with GracefulInterrupt(exit_fn=lambda line, status: exits.append((line, status))) as stop:
         assert stop.active and not stop.requested
         assert signal.getsignal(signal.SIGINT) != sentinel
         _send_sigint_and_wait(stop)
         assert stop.requested
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and "SIGINT" in err
-        with pytest.raises(KeyboardInterrupt):
-            _send_sigint_and_wait()
-            time.sleep(0.05)
+        _send_sigint_and_wait()  # the second ends the process (here: the recording exit_fn), from the reader thread
+        for _ in range(200):
+            if exits:
+                break
+            time.sleep(0.005)
+        assert len(exits) == 1 and exits[0][1] == 130 and exits[0][0].startswith("[SIGINT] ")
     assert signal.getsignal(signal.SIGINT) is sentinel and not stop.active
     _send_sigint_and_wait()
     time.sleep(0.05)

@@ -13,6 +13,7 @@ checkpoints of all processes together (each its own shards). See docs/sharding.m
 
 from __future__ import annotations
 
+import math
 import os
 from typing import Any
 
@@ -20,6 +21,8 @@ import jax
 import numpy as np
 
 from mnse_jax.config import ConfigError, TrainConfig
+from mnse_jax.training.failures import EXIT_BAD_INPUT
+from mnse_jax.training.watchdog import Watchdog
 
 MODES = ("auto", "off")
 # Environment variables that say "this process is one of several" (besides JAX_COORDINATOR_ADDRESS).
@@ -46,7 +49,10 @@ def _int_env(name: str) -> int | None:
 def initialize(config: TrainConfig) -> bool:
     """Join the cluster the environment describes (`distributed=auto`); True if this is a multi-process run.
 
-    Raises ConfigError (one line) if JAX cannot initialize (missing values, devices already in use, ...).
+    Raises ConfigError (one line) if JAX cannot initialize (missing values, devices already in use, ...). If the
+    cluster does not form within `config.connect_timeout_s` (a coordinator that does not answer, a process that never
+    starts), the process ends with one line and exit status 2 (from the watchdog thread: JAX's wait cannot be
+    interrupted).
     """
     if config.distributed == "off":
         return jax.process_count() > 1 if jax.distributed.is_initialized() else False
@@ -54,12 +60,23 @@ def initialize(config: TrainConfig) -> bool:
         return jax.process_count() > 1
     if not cluster_in_environment():
         return False
+    address, processes, process = (
+        os.environ.get("JAX_COORDINATOR_ADDRESS"),
+        _int_env("JAX_NUM_PROCESSES"),
+        _int_env("JAX_PROCESS_ID"),
+    )
+    seconds = config.connect_timeout_s
     try:
-        jax.distributed.initialize(
-            coordinator_address=os.environ.get("JAX_COORDINATOR_ADDRESS"),
-            num_processes=_int_env("JAX_NUM_PROCESSES"),
-            process_id=_int_env("JAX_PROCESS_ID"),
-        )
+        # JAX's own timeout ends the process with a fatal-error stack dump: the watchdog's one line comes first.
+        with Watchdog().deadline(
+            seconds, lambda: _no_cluster_line(address, processes, process, seconds), EXIT_BAD_INPUT
+        ):
+            jax.distributed.initialize(
+                coordinator_address=address,
+                num_processes=processes,
+                process_id=process,
+                initialization_timeout=math.ceil(seconds) + 60,
+            )
     except (RuntimeError, ValueError, TypeError) as err:
         first = (str(err).strip().splitlines() or [type(err).__name__])[0][:300]
         raise ConfigError(
@@ -67,6 +84,16 @@ def initialize(config: TrainConfig) -> bool:
             "(host:port of process 0), JAX_NUM_PROCESSES and JAX_PROCESS_ID, or launch under SLURM (srun)"
         ) from err
     return jax.process_count() > 1
+
+
+def _no_cluster_line(address: str | None, processes: int | None, process: int | None, seconds: float) -> str:
+    where = f"coordinator {address or '(detected by JAX)'}, process {process if process is not None else '?'}"
+    where += f" of {processes if processes is not None else '?'}"
+    return (
+        f"error: distributed=auto: the cluster did not form within connect_timeout_s={seconds:g} ({where}); "
+        "allowed: start every process with the same JAX_COORDINATOR_ADDRESS (host:port that process 0 can bind and "
+        "the others reach), or a larger connect_timeout_s"
+    )
 
 
 def is_primary() -> bool:

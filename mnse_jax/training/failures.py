@@ -4,7 +4,9 @@ Exit statuses of `python -m mnse_jax.train` (docs/failures.md lists every failur
   0 finished; 1 an unexpected error (a traceback: a bug to report); 2 bad input (a configuration value, a run
   directory that cannot be used or is held by another run, a resume directory without a usable checkpoint);
   3 diverged (a non-finite loss, parameter or return); 4 a file-system failure during the run (disk full,
-  read-only, permission); 128 + the signal number (130 SIGINT, 143 SIGTERM) interrupted, after its checkpoint.
+  read-only, permission); 5 stalled (a chunk or evaluation ran longer than `stall_timeout_s`: the watchdog);
+  128 + the signal number (130 SIGINT, 143 SIGTERM) interrupted: after its checkpoint, or at once during start-up
+  or on a second signal.
 
 A file-system error is found anywhere in an exception's chain (`__cause__` / `__context__`): an `OSError` with an
 errno, or an error whose text carries the system's message for one (orbax and tensorstore wrap the OSError of a
@@ -23,7 +25,7 @@ from pathlib import Path
 
 from mnse_jax.config import ConfigError
 
-EXIT_OK, EXIT_ERROR, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_FILE_SYSTEM = 0, 1, 2, 3, 4
+EXIT_OK, EXIT_ERROR, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_FILE_SYSTEM, EXIT_STALLED = 0, 1, 2, 3, 4, 5
 FILE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.ENOTDIR, errno.EISDIR,
                errno.EEXIST, errno.EIO, errno.ENOENT)  # fmt: skip
 # Matched in an error's text too (ENOENT, EEXIST and EPERM are not: their messages also describe other failures).

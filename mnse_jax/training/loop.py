@@ -14,25 +14,33 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
 
 import jax
-import numpy as np
 
+from mnse_jax import cpu_threads
 from mnse_jax.checkpoint import Checkpointer, CheckpointMismatch
 from mnse_jax.cli import CONFIG_FILE, load_saved_config, save_config
 from mnse_jax.config import ConfigError, TrainConfig
+from mnse_jax.hard_exit import whole_writes
 from mnse_jax.interrupt import GracefulInterrupt
-from mnse_jax.metrics import MetricsWriter, drop_records_after, read_metrics
+from mnse_jax.metrics import MetricsWriter, drop_records_after
 from mnse_jax.training import distributed, guard, make_trainer
 from mnse_jax.training.base import LoopState, Trainer
 from mnse_jax.training.failures import run_errors, start_errors
+from mnse_jax.training.host_io import (  # noqa: F401 (CURVE_FILE, METRICS_FILE: names of this module)
+    CURVE_FILE,
+    METRICS_FILE,
+    NoWriter,
+    host_values,
+    plot_curve,
+    progress_bar,
+    short_return,
+)
 from mnse_jax.training.lock import RunLock
 from mnse_jax.training.programs import compile_ahead, parallel_compile_on
 from mnse_jax.training.sharding import Layout
-
-METRICS_FILE = "metrics.jsonl"
-CURVE_FILE = "learning_curve.png"
+from mnse_jax.training.stops import EXIT_STALLED, RunStatus
+from mnse_jax.training.watchdog import Watchdog
 
 
 @dataclass(frozen=True)
@@ -65,6 +73,8 @@ def resumed_config(saved: TrainConfig, given: TrainConfig, resume_dir: Path) -> 
         parallel_compile=given.parallel_compile,
         devices=given.devices,
         distributed=given.distributed,
+        connect_timeout_s=given.connect_timeout_s,
+        stall_timeout_s=given.stall_timeout_s,
         resume=str(resume_dir),
         buffer_size=saved.buffer_capacity,
     )
@@ -107,35 +117,41 @@ def enable_compile_cache(path: str | None) -> bool:
     return True
 
 
-def _host(metrics: dict[str, jax.Array], seeds: int) -> dict[str, Any]:
-    """Per-seed values as a float (one seed) or a list of floats (several)."""
-    out: dict[str, Any] = {}
-    for k, v in metrics.items():
-        arr = np.asarray(v, dtype=np.float64).reshape(seeds)
-        out[k] = float(arr[0]) if seeds == 1 else arr.tolist()
-    return out
-
-
-def _progress(config: TrainConfig, initial: int):
-    if not config.progress:
-        return None
-    from tqdm.auto import tqdm
-
-    return tqdm(total=config.total_env_steps, initial=initial, unit="step", unit_scale=True, dynamic_ncols=True)
-
-
 def run(
     config: TrainConfig,
     *,
     run_dir: str | Path | None = None,
     max_chunks: int | None = None,
     trainer: Trainer | None = None,
+    exit_on_signal: bool = False,
 ) -> RunResult:
     """Train `config` (or continue `config.resume`) and return the final state.
 
     `max_chunks` stops after that many chunks of this call (the run stays resumable), for tests and time budgets.
-    `config.compile_cache` is enabled before anything compiles (see `enable_compile_cache`).
+    `config.compile_cache` is enabled before anything compiles (see `enable_compile_cache`). A first SIGINT/SIGTERM
+    during the chunks stops after the chunk's checkpoint, a second ends the process at once (`mnse_jax.interrupt`);
+    one before the first chunk raises `interrupt.Interrupted` (a KeyboardInterrupt), or with `exit_on_signal` (the
+    command line) ends the process at once with one line. `config.stall_timeout_s` bounds every chunk and evaluation.
     """
+    from mnse_jax.envs import registry
+
+    cpu_threads.warn_if_unlimited(physics=registry.get(config.env).physics)
+    status = RunStatus()
+    stop = GracefulInterrupt(
+        startup=status.startup_line, abort=status.abort_line, graceful=False, exit_at_once=exit_on_signal
+    )
+    with stop:
+        return _run(config, run_dir, max_chunks, trainer, stop, status)
+
+
+def _run(
+    config: TrainConfig,
+    run_dir: str | Path | None,
+    max_chunks: int | None,
+    trainer: Trainer | None,
+    stop: GracefulInterrupt,
+    status: RunStatus,
+) -> RunResult:
     if distributed.initialize(config) and not (config.run_dir or config.resume or run_dir):
         raise ConfigError("distributed runs need run_dir=DIR (one directory that every host sees)")
     enable_compile_cache(config.compile_cache)  # also on resume: the command line's value, as resumed_config keeps
@@ -149,15 +165,22 @@ def run(
         lock = RunLock(run_dir) if distributed.is_primary() else None  # process 0 holds it for all
         if lock is not None:
             lock.acquire()
+    status.run_dir = run_dir
     try:
-        return _run_locked(config, run_dir, resume_dir, max_chunks, trainer)
+        return _run_locked(config, run_dir, resume_dir, max_chunks, trainer, stop, status)
     finally:
         if lock is not None:
             lock.release()
 
 
 def _run_locked(
-    config: TrainConfig, run_dir: Path, resume_dir: Path | None, max_chunks: int | None, trainer: Trainer | None
+    config: TrainConfig,
+    run_dir: Path,
+    resume_dir: Path | None,
+    max_chunks: int | None,
+    trainer: Trainer | None,
+    stop: GracefulInterrupt,
+    status: RunStatus,
 ) -> RunResult:
     if resume_dir is None and (run_dir / METRICS_FILE).exists():
         raise ConfigError(
@@ -167,6 +190,13 @@ def _run_locked(
     with start_errors(run_dir):
         ckpt = Checkpointer(run_dir / "checkpoints")
     restoring = resume_dir is not None and ckpt.latest_step() is not None
+    status.checkpoint = ckpt.latest_step()
+    dog = Watchdog()
+
+    def guarded(what: str) -> contextlib.AbstractContextManager[None]:
+        seconds = config.stall_timeout_s
+        return dog.deadline(seconds, lambda: status.stall_line(what, seconds or 0.0), EXIT_STALLED)
+
     layout = Layout.of(config)
     if restoring:
         layout.check_resume(ckpt.newest_metadata().get("layout"), resume_dir)
@@ -193,57 +223,63 @@ def _run_locked(
     else:  # a new run, or a resumed one that never reached its first checkpoint
         if primary:
             drop_records_after(run_dir / METRICS_FILE, key="chunk", value=0)
-        state = fns.prefill(layout.commit(fns.init(layout.keys(config))))
-    with start_errors(run_dir):
+        with guarded("the start-up (initial state and prefill, compiling included)"):
+            state = jax.block_until_ready(fns.prefill(layout.commit(fns.init(layout.keys(config)))))
+    with start_errors(run_dir), whole_writes():
         if primary:
             save_config(config.replace(resume=None), run_dir / CONFIG_FILE)  # only once the state is known to fit it
             layout.write(run_dir)
-        writer = MetricsWriter(run_dir / METRICS_FILE) if primary else _NoWriter()
-    bar = _progress(config, config.env_steps_after(start_chunk)) if primary else None
+        writer = MetricsWriter(run_dir / METRICS_FILE) if primary else NoWriter()
+    bar = progress_bar(config, config.env_steps_after(start_chunk)) if primary else None
     saved_layout = {"layout": layout.record()}
     labels = config.run_labels  # run_seed, run_eap, ...: the same in every row
     interrupted = False
     chunks_done = saved_chunk = start_chunk
-    stop = GracefulInterrupt()
+    stop.graceful = True  # from here on a first signal only asks to stop after the chunk and its checkpoint
     try:
-        with writer, stop, run_errors(run_dir, ckpt.directory, ckpt.latest_step):
+        with writer, run_errors(run_dir, ckpt.directory, ckpt.latest_step):
             start_time = last_time = time.perf_counter()
             for chunk in range(start_chunk, config.num_chunks):
                 if max_chunks is not None and chunk - start_chunk >= max_chunks:
                     break
-                state, metrics = fns.chunk(state)
-                record = {"chunk": chunk + 1, **_host(layout.host_metrics(metrics), seeds)}
+                with guarded(f"chunk {chunk + 1}" + (" (compiling included)" if chunk == start_chunk else "")):
+                    state, metrics = fns.chunk(state)
+                    record = {"chunk": chunk + 1, **host_values(layout.host_metrics(metrics), seeds)}
                 now = time.perf_counter()
                 record["env_steps"] = config.env_steps_after(chunk + 1)
                 record["env_steps_per_s"] = config.chunk_env_steps * seeds / (now - last_time)
                 record["time_s"] = now - start_time
                 last = chunk + 1 == config.num_chunks
                 if (chunk + 1) % config.chunks_per_eval == 0 or last:
-                    record.update(_host(layout.host_metrics(fns.evaluate(state)), seeds))
+                    with guarded(f"the evaluation after chunk {chunk + 1}"):
+                        record.update(host_values(layout.host_metrics(fns.evaluate(state)), seeds))
                 diverged = guard.mark(record, seeds)
-                writer.write({"chunk": chunk + 1, **labels, **record})
+                with whole_writes():
+                    writer.write({"chunk": chunk + 1, **labels, **record})
                 guard.stop_if_diverged(diverged, record, run_dir, ckpt.latest_step())
-                chunks_done = chunk + 1
+                chunks_done = status.chunks_done = chunk + 1
                 if bar is not None:
                     bar.update(config.chunk_env_steps)
-                    bar.set_postfix(sps=f"{record['env_steps_per_s']:.0f}", ret=_short(record))
+                    bar.set_postfix(sps=f"{record['env_steps_per_s']:.0f}", ret=short_return(record))
                 interrupted = distributed.any_process(stop.requested)  # every process stops at the same chunk
                 if (chunk + 1) % config.chunks_per_checkpoint == 0 or last or interrupted:
                     meta = {"chunk": chunk + 1, "env_steps": record["env_steps"], **saved_layout}
                     ckpt.save(chunk + 1, state, metadata=meta)
-                    saved_chunk = chunk + 1
+                    saved_chunk = status.checkpoint = chunk + 1
                 if interrupted:
                     break
                 last_time = time.perf_counter()
             if chunks_done > saved_chunk:  # stopped early by max_chunks: keep the run resumable
                 ckpt.save(chunks_done, state, metadata={"chunk": chunks_done, **saved_layout})
+                status.checkpoint = chunks_done
     finally:
+        stop.graceful, stop.startup = False, status.closing_line  # nothing left to finish: a signal exits at once
         if bar is not None:
             bar.close()
         with contextlib.suppress(Exception):  # a failed save must not hide the error that ended the run
             ckpt.close()
     if primary:
-        _plot(run_dir)
+        plot_curve(run_dir)
     return RunResult(
         run_dir=run_dir,
         state=layout.real_runs(state),
@@ -251,28 +287,3 @@ def _run_locked(
         interrupted=interrupted,
         stop_signal=stop.signal if interrupted else None,
     )
-
-
-class _NoWriter(contextlib.nullcontext):
-    """The metrics writer of a process other than 0: every process computes the rows, process 0 writes them."""
-
-    def write(self, record: dict[str, Any]) -> None:
-        pass
-
-
-def _short(record: dict[str, Any]) -> str:
-    value = record.get("eval/episode_return", record.get("train/episode_return"))
-    if value is None:
-        return "-"
-    return f"{float(np.nanmean(np.asarray(value, dtype=float))):.1f}"
-
-
-def _plot(run_dir: Path) -> None:
-    try:
-        from mnse_jax.plotting import plot_learning_curves
-    except ImportError as err:  # matplotlib is optional on headless compute hosts
-        print(f"note: no {CURVE_FILE} ({err})")
-        return
-
-    if read_metrics(run_dir / METRICS_FILE):
-        plot_learning_curves({run_dir.name: run_dir / METRICS_FILE}, run_dir / CURVE_FILE)

@@ -1,0 +1,46 @@
+"""Ending the process from a helper thread while the main thread may be blocked inside a compiled XLA call.
+
+Python runs signal handlers and exceptions only between bytecodes of the main thread; a computation that never
+returns (a deadlock) never gives it one. `hard_exit` writes one line to stderr and calls `os._exit`, which works from
+any thread. Small writes that must not be cut in half (a metrics line, config.yaml, layout.json) run inside
+`whole_writes()`: a hard exit waits for the one in progress (at most `wait_s`). Committed checkpoints are safe
+without it: orbax writes a step into a temporary folder and renames it when complete.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+from collections.abc import Iterator
+from contextlib import contextmanager, suppress
+
+__all__ = ["hard_exit", "whole_writes"]
+
+_WRITES = threading.RLock()
+
+
+@contextmanager
+def whole_writes() -> Iterator[None]:
+    """Run a small file write that a hard exit from another thread must let finish."""
+    with _WRITES:
+        yield
+
+
+def hard_exit(line: str, status: int, *, wait_s: float = 10.0) -> None:
+    """Print `line` (one line, on a line of its own if stderr is a terminal) and end the process with `status`."""
+    _WRITES.acquire(timeout=wait_s)  # never released: the process ends here
+    with suppress(OSError, ValueError):
+        sys.stdout.flush()
+    newline = "\n" if _isatty() else ""  # off a progress bar's line
+    with suppress(OSError, ValueError):
+        sys.stderr.write(f"{newline}{line}\n")
+        sys.stderr.flush()
+    os._exit(status)
+
+
+def _isatty() -> bool:
+    try:
+        return sys.stderr.isatty()
+    except (OSError, ValueError):
+        return False

@@ -1,0 +1,61 @@
+"""The host loop's small helpers: metrics to Python numbers, the progress bar, the learning curve, the file names."""
+
+from __future__ import annotations
+
+import contextlib
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+
+from mnse_jax.config import TrainConfig
+from mnse_jax.metrics import read_metrics
+
+METRICS_FILE = "metrics.jsonl"
+CURVE_FILE = "learning_curve.png"
+
+
+def host_values(metrics: dict[str, jax.Array], seeds: int) -> dict[str, Any]:
+    """Per-seed values as a float (one seed) or a list of floats (several)."""
+    out: dict[str, Any] = {}
+    for k, v in metrics.items():
+        arr = np.asarray(v, dtype=np.float64).reshape(seeds)
+        out[k] = float(arr[0]) if seeds == 1 else arr.tolist()
+    return out
+
+
+def progress_bar(config: TrainConfig, initial: int) -> Any:
+    """A tqdm bar over the run's env steps, or None with `progress=false`."""
+    if not config.progress:
+        return None
+    from tqdm.auto import tqdm
+
+    return tqdm(total=config.total_env_steps, initial=initial, unit="step", unit_scale=True, dynamic_ncols=True)
+
+
+class NoWriter(contextlib.nullcontext):
+    """The metrics writer of a process other than 0: every process computes the rows, process 0 writes them."""
+
+    def write(self, record: dict[str, Any]) -> None:
+        pass
+
+
+def short_return(record: dict[str, Any]) -> str:
+    """The mean return of a metrics row for the progress bar (evaluation first), or "-"."""
+    value = record.get("eval/episode_return", record.get("train/episode_return"))
+    if value is None:
+        return "-"
+    return f"{float(np.nanmean(np.asarray(value, dtype=float))):.1f}"
+
+
+def plot_curve(run_dir: Path) -> None:
+    """`learning_curve.png` of the run directory's metrics (a note instead without matplotlib)."""
+    try:
+        from mnse_jax.plotting import plot_learning_curves
+    except ImportError as err:  # matplotlib is optional on headless compute hosts
+        print(f"note: no {CURVE_FILE} ({err})")
+        return
+
+    if read_metrics(run_dir / METRICS_FILE):
+        plot_learning_curves({run_dir.name: run_dir / METRICS_FILE}, run_dir / CURVE_FILE)
