@@ -7,12 +7,31 @@ during start-up or on a second signal), 1 an unexpected error (a traceback).
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
+from types import FrameType
+from typing import Any
 
 import numpy as np
 
 from mnse_jax.cli import help_text, parse_args
 from mnse_jax.config import ConfigError
+from mnse_jax.interrupt import Interrupted, signal_name
+
+
+def _early_signals() -> dict[int, Any]:
+    """Until `run` takes over (importing jax and brax, parsing): SIGINT / SIGTERM end the command in one line.
+
+    Returns the handlers replaced (none off the main thread), for `main` to restore."""
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        where = "interrupted during start-up (before the first chunk): exiting now; nothing was written"
+        raise Interrupted(signum, f"[{signal_name(signum)}] {where}")
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {signum: signal.signal(signum, handler) for signum in (signal.SIGINT, signal.SIGTERM)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -21,9 +40,20 @@ def main(argv: list[str] | None = None) -> int:
     if any(a in ("-h", "--help", "help") for a in argv):
         print(help_text())
         return 0
+    previous = _early_signals()
+    try:
+        return _main(argv)
+    except Interrupted as err:
+        print(err, file=sys.stderr)
+        return 128 + err.signum
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
+
+
+def _main(argv: list[str]) -> int:
     try:
         config = parse_args(argv)
-        from mnse_jax.interrupt import Interrupted
         from mnse_jax.training.failures import RunFailure, interrupted_status
         from mnse_jax.training.loop import run  # late import: jax and brax load only for a real run
 
@@ -32,9 +62,6 @@ def main(argv: list[str] | None = None) -> int:
         except RunFailure as err:
             print(f"error: {err}", file=sys.stderr)
             return err.exit_status
-        except Interrupted as err:
-            print(err, file=sys.stderr)
-            return interrupted_status(err.signum)
     except (ConfigError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2

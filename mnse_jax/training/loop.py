@@ -264,8 +264,10 @@ def _run_locked(
                 interrupted = distributed.any_process(stop.requested)  # every process stops at the same chunk
                 if (chunk + 1) % config.chunks_per_checkpoint == 0 or last or interrupted:
                     meta = {"chunk": chunk + 1, "env_steps": record["env_steps"], **saved_layout}
+                    status.saving = chunk + 1
                     ckpt.save(chunk + 1, state, metadata=meta)
                     saved_chunk = status.checkpoint = chunk + 1
+                    status.saving = None
                 if interrupted:
                     break
                 last_time = time.perf_counter()

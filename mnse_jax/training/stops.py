@@ -22,6 +22,7 @@ class RunStatus:
     run_dir: Path | None = None
     checkpoint: int | None = None  # the newest committed checkpoint (a chunk number)
     chunks_done: int = 0
+    saving: int | None = None  # the checkpoint being written, if one is
 
     def kept(self) -> str:
         """What the run leaves behind, and how to continue it."""
@@ -40,10 +41,9 @@ class RunStatus:
 
     def abort_line(self, signum: int) -> str:
         """The second signal: the running chunk (or save) is abandoned."""
-        return (
-            f"interrupted again: exiting now, without finishing chunk {self.chunks_done + 1} or saving it; "
-            f"{self.kept()}"
-        )
+        if self.saving is not None:
+            return f"interrupted again: exiting now, without finishing checkpoint {self.saving}; {self.kept()}"
+        return f"interrupted again: exiting now, without finishing chunk {self.chunks_done + 1}; {self.kept()}"
 
     def closing_line(self, signum: int) -> str:
         """A signal after the last chunk's checkpoint (closing files, drawing the learning curve)."""
