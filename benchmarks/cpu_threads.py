@@ -1,6 +1,6 @@
 """What one XLA:CPU thread (`PJRT_NPROC=1`, mnse_jax/cpu_threads.py) costs, and whether the CPU deadlock comes back.
 
-    nice python -m benchmarks.cpu_threads --out results/cpu_threads --arms 1,2 --arm-s 480
+    nice python -m benchmarks.cpu_threads --out results/cpu_threads --arms 2,1 --arm-s 600
 
 Each arm is one command-line run (`python -m mnse_jax.train`) of SAC on halfcheetah (saturation, eap 0.4: the
 issue's job) that evaluates after every chunk: many batched-LAPACK calls (the evaluation's 2048 next-state-entropy
@@ -38,14 +38,14 @@ KEYS = [
     "algo=sac",
     "seeds=1",
     "progress=false",
-    "compile_cache=null",
 ]
 
 
-def run_keys(args: argparse.Namespace) -> list[str]:
-    """The arm's command-line keys: an evaluation after every chunk, checkpoints rarely."""
+def run_keys(args: argparse.Namespace, runs: Path) -> list[str]:
+    """The arm's command-line keys: an evaluation after every chunk, checkpoints rarely, one compile cache."""
     return [
         *KEYS,
+        f"compile_cache={runs / 'xla_cache'}",
         f"num_envs={args.num_envs}",
         f"log_every={args.log_every}",
         f"eval_every={args.log_every}",
@@ -60,7 +60,7 @@ def run_keys(args: argparse.Namespace) -> list[str]:
 def run_arm(nproc: str, args: argparse.Namespace, run_dir: Path) -> dict[str, Any]:
     """One bounded command-line run with PJRT_NPROC=nproc; what it did and how it ended."""
     env = {**os.environ, "PJRT_NPROC": nproc, "JAX_PLATFORMS": "cpu", "PYTHONUNBUFFERED": "1"}
-    command = [sys.executable, "-m", "mnse_jax.train", *run_keys(args), f"run_dir={run_dir}"]
+    command = [sys.executable, "-m", "mnse_jax.train", *run_keys(args, run_dir.parent), f"run_dir={run_dir}"]
     start = time.perf_counter()
     child = subprocess.Popen(command, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -123,12 +123,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--arms", default="1,2", help="PJRT_NPROC of each arm, in order (1: the fix)")
-    parser.add_argument("--arm-s", type=int, default=480, help="wall seconds an arm may run")
-    parser.add_argument("--stall-s", type=float, default=150.0, help="the runs' stall_timeout_s")
+    parser.add_argument("--arm-s", type=int, default=600, help="wall seconds an arm may run")
+    parser.add_argument("--stall-s", type=float, default=300.0, help="the runs' stall_timeout_s (compiling included)")
     parser.add_argument("--chunks", type=int, default=200, help="training chunks (each followed by an evaluation)")
     parser.add_argument("--num-envs", type=int, default=128)
     parser.add_argument("--log-every", type=int, default=2048)
-    parser.add_argument("--episode-length", type=int, default=100)
+    parser.add_argument("--episode-length", type=int, default=50)
     parser.add_argument("--device", default="2-core CPU", help="what the results were measured on, in words")
     parser.add_argument("--runs", type=Path, default=None, help="where the arms' run directories go (a temp dir)")
     args = parser.parse_args()
