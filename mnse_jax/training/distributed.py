@@ -21,8 +21,8 @@ import jax
 import numpy as np
 
 from mnse_jax.config import ConfigError, TrainConfig
+from mnse_jax.training import watchdog
 from mnse_jax.training.failures import EXIT_BAD_INPUT
-from mnse_jax.training.watchdog import Watchdog
 
 MODES = ("auto", "off")
 # Environment variables that say "this process is one of several" (besides JAX_COORDINATOR_ADDRESS).
@@ -68,7 +68,7 @@ def initialize(config: TrainConfig) -> bool:
     seconds = config.connect_timeout_s
     try:
         # JAX's own timeout ends the process with a fatal-error stack dump: the watchdog's one line comes first.
-        with Watchdog().deadline(
+        with watchdog.shared().deadline(
             seconds, lambda: _no_cluster_line(address, processes, process, seconds), EXIT_BAD_INPUT
         ):
             jax.distributed.initialize(

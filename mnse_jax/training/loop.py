@@ -24,7 +24,7 @@ from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.hard_exit import whole_writes
 from mnse_jax.interrupt import GracefulInterrupt
 from mnse_jax.metrics import MetricsWriter, drop_records_after
-from mnse_jax.training import distributed, guard, make_trainer
+from mnse_jax.training import distributed, guard, make_trainer, watchdog
 from mnse_jax.training.base import LoopState, Trainer
 from mnse_jax.training.failures import run_errors, start_errors
 from mnse_jax.training.host_io import (  # noqa: F401 (CURVE_FILE, METRICS_FILE: names of this module)
@@ -40,7 +40,6 @@ from mnse_jax.training.lock import RunLock
 from mnse_jax.training.programs import compile_ahead, parallel_compile_on
 from mnse_jax.training.sharding import Layout
 from mnse_jax.training.stops import EXIT_STALLED, RunStatus
-from mnse_jax.training.watchdog import Watchdog
 
 
 @dataclass(frozen=True)
@@ -191,7 +190,7 @@ def _run_locked(
         ckpt = Checkpointer(run_dir / "checkpoints")
     restoring = resume_dir is not None and ckpt.latest_step() is not None
     status.checkpoint = ckpt.latest_step()
-    dog = Watchdog()
+    dog = watchdog.shared()
 
     def guarded(what: str) -> contextlib.AbstractContextManager[None]:
         seconds = config.stall_timeout_s

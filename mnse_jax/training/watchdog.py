@@ -1,6 +1,6 @@
 """A deadline on one blocking step (a compiled chunk, an evaluation, joining a cluster), enforced from a thread.
 
-    dog = Watchdog()
+    dog = Watchdog()                           # or watchdog.shared(): one thread for the whole process
     with dog.deadline(600, lambda: "error: stalled: ...", EXIT_STALLED):
         state, metrics = fns.chunk(state)      # may block in XLA forever
 
@@ -18,7 +18,7 @@ from contextlib import contextmanager
 
 from mnse_jax.hard_exit import hard_exit
 
-__all__ = ["Watchdog"]
+__all__ = ["Watchdog", "shared"]
 
 
 class Watchdog:
@@ -66,3 +66,13 @@ class Watchdog:
                     continue
                 self._exit_fn(armed[1](), armed[2])  # under the lock: the step cannot end in between
                 self._armed = None  # only reached with an exit_fn that returns (tests)
+
+
+_SHARED: list[Watchdog] = []
+
+
+def shared() -> Watchdog:
+    """The process's watchdog: one thread for the deadlines of every run (`training.run`, `distributed`)."""
+    if not _SHARED:
+        _SHARED.append(Watchdog())
+    return _SHARED[0]
