@@ -160,6 +160,7 @@ def test_an_unreachable_coordinator_times_out_in_one_line(tmp_path):
 
 def test_limit_cpu_pool_sets_one_thread_only_where_it_may(monkeypatch):
     monkeypatch.setattr(cpu_threads, "_backends_started", lambda: False)
+    monkeypatch.setattr(cpu_threads, "lapack_fans_out", lambda: True)
     env = {"JAX_PLATFORMS": "cpu"}
     assert cpu_threads.limit_cpu_pool(env) == "set" and env["PJRT_NPROC"] == "1" and cpu_threads.cpu_pool_limited(env)
     assert cpu_threads.limit_cpu_pool({"JAX_PLATFORMS": "cpu", "PJRT_NPROC": "2"}) == "user"
@@ -167,6 +168,14 @@ def test_limit_cpu_pool_sets_one_thread_only_where_it_may(monkeypatch):
     assert cpu_threads.limit_cpu_pool({"JAX_PLATFORMS": "cuda"}) == "accelerator"
     monkeypatch.setattr(cpu_threads, "_backends_started", lambda: True)
     assert cpu_threads.limit_cpu_pool({"JAX_PLATFORMS": "cpu"}) == "late"
+    monkeypatch.setattr(cpu_threads, "lapack_fans_out", lambda: False)
+    assert cpu_threads.limit_cpu_pool({"JAX_PLATFORMS": "cpu"}) == "unaffected"
+
+
+def test_the_jaxlib_releases_whose_lapack_kernels_wait_on_the_pool():
+    affected = ["0.10.0", "0.10.2", "0.11.0", "unknown"]
+    assert all(cpu_threads.lapack_fans_out(v) for v in affected)
+    assert not any(cpu_threads.lapack_fans_out(v) for v in ["0.9.2", "0.11.1", "0.12.0", "1.0"])
 
 
 @pytest.mark.parametrize(("given", "threads"), [(None, 1), ("2", 2)])
