@@ -9,7 +9,7 @@ is the `PJRT_NPROC` it runs with: 1 is the fix (mnse_jax's default on a CPU host
 without it. An arm ends by itself (all chunks), by the stall watchdog (exit 5: `--stall-s` without progress, the
 deadlock), or by the benchmark's SIGTERM after `--arm-s`. Its metrics give the training env steps/s of every chunk
 after the first (compiling) and the evaluation seconds (time between rows, less the chunk). The JSON (provenance,
-arms, per-chunk rows, summary) is rewritten after every arm; the table is printed at the end.
+arms, per-chunk rows, summary) and the table come at the end.
 """
 
 from __future__ import annotations
@@ -23,6 +23,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -131,6 +132,7 @@ def main() -> None:
     parser.add_argument("--episode-length", type=int, default=50)
     parser.add_argument("--device", default="2-core CPU", help="what the results were measured on, in words")
     parser.add_argument("--runs", type=Path, default=None, help="where the arms' run directories go (a temp dir)")
+    parser.add_argument("--parallel", action="store_true", help="run the arms at the same time")
     args = parser.parse_args()
     args.out.mkdir(parents=True, exist_ok=True)
     runs = args.runs or Path(tempfile.mkdtemp(prefix="cpu_threads_"))
@@ -138,12 +140,16 @@ def main() -> None:
     record["jax_device"], record["device"] = record.get("device"), args.device
     results: dict[str, Any] = {"provenance": record, "args": {k: str(v) for k, v in vars(args).items()}}
     results["arms"], results["summary"] = [], []
-    for i, nproc in enumerate(args.arms.split(",")):
-        arm = run_arm(nproc.strip(), args, runs / f"run{i}_nproc{nproc.strip()}")
+    arms = [(nproc.strip(), runs / f"run{i}_nproc{nproc.strip()}") for i, nproc in enumerate(args.arms.split(","))]
+    if args.parallel:  # every arm in the same window: the same background load (a 2-thread arm gets more CPU share)
+        with ThreadPoolExecutor(len(arms)) as pool:
+            done = list(pool.map(lambda arm: run_arm(arm[0], args, arm[1]), arms))
+    else:
+        done = [run_arm(nproc, args, run_dir) for nproc, run_dir in arms]
+    for arm in done:
         results["arms"].append(arm)
         results["summary"].append(summarize(arm))
-        (args.out / "cpu_threads.json").write_text(json.dumps(results, indent=1, default=str) + "\n")
-        print(table(results["summary"][-1:]).splitlines()[-1], flush=True)
+    (args.out / "cpu_threads.json").write_text(json.dumps(results, indent=1, default=str) + "\n")
     print(table(results["summary"]))
 
 
