@@ -92,11 +92,11 @@ def _row(record: dict[str, Any], chunk_steps: int) -> dict[str, Any]:
 
 
 def summarize(arm: dict[str, Any]) -> dict[str, Any]:
-    """Median training env steps/s (chunks after the first) and median evaluation seconds of an arm."""
+    """Median training env steps/s (chunks after the first) and evaluation seconds (after the first) of an arm."""
     rows = arm["rows"]
     sps = [r["env_steps_per_s"] for r in rows[1:]]
     evals = []
-    for before, row in itertools.pairwise(rows):  # between two rows: an evaluation (and its host work), a chunk
+    for before, row in itertools.pairwise(rows[1:]):  # an evaluation (its host work), a chunk; not the compiling 1st
         steps = row["env_steps"] - before["env_steps"]
         evals.append(row["time_s"] - before["time_s"] - steps / row["env_steps_per_s"])
     return {
