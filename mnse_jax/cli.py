@@ -29,7 +29,7 @@ CONFIG_FILE = "config.yaml"  # a run directory's saved configuration (written by
 # What `run` takes on resume: the run's length and keys that do not change what the run computes (docs/failures.md).
 RESUMABLE = frozenset(
     {"resume", "total_steps", "eval_every", "checkpoint_every", "progress", "compile_cache", "parallel_compile"}
-    | {"devices", "distributed"}
+    | {"devices", "distributed", "connect_timeout_s", "stall_timeout_s"}
 )
 
 

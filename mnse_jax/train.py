@@ -1,17 +1,37 @@
 """Command line: `python -m mnse_jax.train env=ant eap=0.4 algo=mnse seeds=3` (see `--help`).
 
 Exit statuses (docs/failures.md): 0 finished, 2 bad input, 3 diverged, 4 file-system failure during the run,
-130 / 143 interrupted by SIGINT / SIGTERM after its checkpoint, 1 an unexpected error (a traceback).
+5 stalled (the `stall_timeout_s` watchdog), 130 / 143 interrupted by SIGINT / SIGTERM (after its checkpoint; at once
+during start-up or on a second signal), 1 an unexpected error (a traceback).
 """
 
 from __future__ import annotations
 
+import signal
 import sys
+import threading
+from types import FrameType
+from typing import Any
 
 import numpy as np
 
 from mnse_jax.cli import help_text, parse_args
 from mnse_jax.config import ConfigError
+from mnse_jax.interrupt import Interrupted, signal_name
+
+
+def _early_signals() -> dict[int, Any]:
+    """Until `run` takes over (importing jax and brax, parsing): SIGINT / SIGTERM end the command in one line.
+
+    Returns the handlers replaced (none off the main thread), for `main` to restore."""
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        where = "interrupted during start-up (before the first chunk): exiting now; nothing was written"
+        raise Interrupted(signum, f"[{signal_name(signum)}] {where}")
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {signum: signal.signal(signum, handler) for signum in (signal.SIGINT, signal.SIGTERM)}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -20,13 +40,25 @@ def main(argv: list[str] | None = None) -> int:
     if any(a in ("-h", "--help", "help") for a in argv):
         print(help_text())
         return 0
+    previous = _early_signals()
+    try:
+        return _main(argv)
+    except Interrupted as err:
+        print(err, file=sys.stderr)
+        return 128 + err.signum
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
+
+
+def _main(argv: list[str]) -> int:
     try:
         config = parse_args(argv)
         from mnse_jax.training.failures import FileSystemFailure, RunFailure, interrupted_status, mute_write_noise
         from mnse_jax.training.loop import run  # late import: jax and brax load only for a real run
 
         try:
-            result = run(config)
+            result = run(config, exit_on_signal=True)  # a signal before the first chunk: one line, exit at once
         except RunFailure as err:
             if isinstance(err, FileSystemFailure):
                 mute_write_noise()  # the failed write's background tasks echo it until the process ends

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any
 
 from mnse_jax import algorithms
@@ -36,6 +37,17 @@ def _check_eaps(c: TrainConfig) -> None:
         section, _, name = key.partition(".")
         if getattr(getattr(c, section), name) is not None:
             raise ConfigError(f"eaps and {key} are both set; allowed: one sweep key at a time")
+
+
+def _check_timeouts(c: TrainConfig) -> None:
+    """`connect_timeout_s` and `stall_timeout_s` (null allowed): finite numbers of seconds > 0."""
+    for name, allow_null in (("connect_timeout_s", False), ("stall_timeout_s", True)):
+        value = getattr(c, name)
+        if value is None and allow_null:
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+            null = "null (off) or " if allow_null else ""
+            raise ConfigError(f"{name}={value!r} is invalid; allowed: {null}a finite number of seconds > 0")
 
 
 def follow_env(values: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
@@ -74,6 +86,7 @@ def validate(c: TrainConfig) -> None:
         raise ConfigError("oracle_map=True needs an actuator nonlinearity; allowed: actuator=saturation or deadzone")
     allowed("preset", c.preset, tuple(PRESETS))
     allowed("distributed", c.distributed, ("auto", "off"))
+    _check_timeouts(c)
     if c.devices is not None and (isinstance(c.devices, bool) or not isinstance(c.devices, int) or c.devices < 1):
         raise ConfigError(f"devices={c.devices!r} is invalid; allowed: null (all local devices) or an integer >= 1")
     if not 0.0 < c.eap <= 1.0:

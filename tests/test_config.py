@@ -177,6 +177,8 @@ def test_resume_of_an_old_form_run_matches_what_the_old_code_wrote(tmp_path):
     got = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
     want = [json.loads(line) for line in (DATA / "old_form_run_resumed_to_5000.jsonl").read_text().splitlines()]
     drop = lambda r: {k: v for k, v in r.items() if k not in ("time_s", "env_steps_per_s", "run_seed", "run_eap")}
-    assert [drop(r) for r in got] == [drop(r) for r in want]
+    # Diagnostics added since (the entropies of both bookkeepings, map_log_det) are new keys; the old ones must agree.
+    assert all(set(w) <= set(g) for g, w in zip(got, want, strict=True))
+    assert [drop({k: g[k] for k in w}) for g, w in zip(got, want, strict=True)] == [drop(r) for r in want]
     saved = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert saved["mnse"]["theta_lr"] == 0.001 and saved["total_steps"] == 5000 and "theta_lr" not in saved
