@@ -37,7 +37,7 @@ ERRORS = [
     (
         ["algo=mnse", "mnse.theta_lrr=1"],
         "error: unknown key mnse.theta_lrr; keys of mnse: mapping_bins, inverse_bins, theta_lr, inverse_lr, "
-        "inverse_hidden, theta_estimator, slope_floor, theta_baseline, gap_reward",
+        "inverse_hidden, theta_estimator, slope_floor, theta_baseline, gap_reward, objective, entropy",
     ),
     (["algo=mnse", "theta_lr=1e-3"], "error: theta_lr is now mnse.theta_lr"),
     (["algo=ppo", "ppo_clip=0.3"], "error: ppo_clip is now ppo.clip"),
