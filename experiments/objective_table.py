@@ -6,7 +6,8 @@
 Each `label=DIR` is one method's run (K vmapped seeds). For every run the table takes the last evaluation at or
 before `--at-steps` (per seed: the deterministic return, the episode length and the kNN next-state entropy) and the
 training row of that chunk (alpha, the entropy alpha targets, the applied action's entropy, the redundant share of
-applied actions, the map's slope range, q_mean). Runs that stopped early or streamed only part of their chunks are
+applied actions, the map's slope range, q_mean). A run with a map that did not log the applied entropy (older runs)
+shows "-" there, never its inner entropy. Runs that stopped early or streamed only part of their chunks are
 read as far as they got: the step actually used is a column, so a shorter run is never passed off as a longer one.
 Writes a markdown table (`--out`) and the same numbers as JSON beside it.
 """
@@ -41,7 +42,7 @@ def row_at(run_dir: Path, at_steps: int) -> dict[str, Any]:
         out[key] = _seeds(last[key]) if key in last else None
     for key in TRAIN_KEYS:
         out[key] = _seeds(last[key]) if key in last else None
-    if out["applied_entropy"] is None:  # SAC: the policy's entropy is the applied action's
+    if out["applied_entropy"] is None and out["slope_min"] is None:  # no map (SAC): the policy's entropy is it
         out["applied_entropy"] = out["entropy"]
     return out
 

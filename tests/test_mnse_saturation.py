@@ -73,6 +73,7 @@ def test_objective_table_reads_runs_at_a_common_step(tmp_path):
     np.testing.assert_allclose(rows["sac"]["eval/episode_return"], [77.805, 71.845], atol=1e-3)
     assert rows["sac"]["applied_entropy"] == rows["sac"]["entropy"] and rows["sac"]["slope_min"] is None
     assert min(rows["mnse"]["slope_min"]) < 0.2 < 5 < max(rows["mnse"]["slope_max"])
+    assert rows["mnse"]["applied_entropy"] is None  # the pilot's MNSE predates the metric: not its inner entropy
     assert out.read_text().count("\n") == 4 and json.loads(out.with_suffix(".json").read_text())["at_steps"] == 170000
     cmd = [sys.executable, "-m", "experiments.objective_table", "--at-steps", "10", f"sac={pilot / 'ant_u_sac'}"]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
