@@ -191,3 +191,27 @@ def test_importing_mnse_jax_gives_xla_one_cpu_thread(given, threads):
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=120)
     assert done.returncode == 0, done.stderr
     assert int(done.stdout.split()[-1]) == threads
+
+
+@pytest.mark.parametrize("error", [IndexError("list index out of range"), OSError("")])
+def test_a_jax_distributed_failure_of_any_kind_is_one_line(monkeypatch, error):
+    """jax.distributed.initialize raises IndexError for an unresolvable host ('nohost') and OSError for a socket
+    failure: each becomes the one-line ConfigError (exit 2 on the command line), never a traceback."""
+    import jax
+
+    from mnse_jax.config import ConfigError, TrainConfig
+    from mnse_jax.training import distributed
+
+    def fail(**_: object) -> None:
+        raise error
+
+    monkeypatch.setenv("JAX_COORDINATOR_ADDRESS", "nohost:1234")
+    monkeypatch.setenv("JAX_NUM_PROCESSES", "2")
+    monkeypatch.setenv("JAX_PROCESS_ID", "0")
+    monkeypatch.setattr(jax.distributed, "initialize", fail)
+    config = TrainConfig.from_preset("smoke", env="pointmass", distributed="auto", connect_timeout_s=30.0)
+    with pytest.raises(ConfigError) as err:
+        distributed.initialize(config)
+    message = str(err.value)
+    assert "\n" not in message and message.startswith("distributed=auto: jax.distributed.initialize failed (")
+    assert message.count("distributed=auto") == 1 and (str(error) or type(error).__name__) in message

@@ -77,8 +77,8 @@ def initialize(config: TrainConfig) -> bool:
                 process_id=process,
                 initialization_timeout=math.ceil(seconds) + 60,
             )
-    except (RuntimeError, ValueError, TypeError) as err:
-        first = (str(err).strip().splitlines() or [type(err).__name__])[0][:300]
+    except (RuntimeError, ValueError, TypeError, IndexError, KeyError, OSError) as err:  # IndexError: 'nohost'
+        first = (str(err).strip().splitlines() or [type(err).__name__])[0][:300] or type(err).__name__
         raise ConfigError(
             f"distributed=auto: jax.distributed.initialize failed ({first}); allowed: set JAX_COORDINATOR_ADDRESS "
             "(host:port of process 0), JAX_NUM_PROCESSES and JAX_PROCESS_ID, or launch under SLURM (srun)"
