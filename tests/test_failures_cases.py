@@ -182,7 +182,8 @@ def test_resume_refuses_an_edited_config_yaml(finished, tmp_path, capfd, edit, n
     before = snapshot(run_dir)
     line = refused(capfd, [f"resume={run_dir}", "total_steps=3200"])
     assert "config.yaml differs from the configuration its checkpoints were trained with in " + named in line
-    allowed = "only checkpoint_every, compile_cache, connect_timeout_s, devices, distributed, eval_every, parallel_compile"
+    allowed = "only checkpoint_every, compile_cache, connect_timeout_s, devices, distributed, eval_every, "
+    allowed += "parallel_compile"
     assert allowed in line
     assert snapshot(run_dir) == before
 
