@@ -17,6 +17,7 @@ import numpy as np
 from mnse_jax.config import TrainConfig
 from mnse_jax.envs import Env, make
 from mnse_jax.policy import Policy
+from mnse_jax.training.base import env_kwargs
 
 
 @dataclass(frozen=True)
@@ -39,19 +40,7 @@ class Episodes:
 
 def eval_env(config: TrainConfig, episodes: int) -> Env:
     """The run's evaluation environment (no auto-reset), as `training.base.make_envs` builds it."""
-    return make(
-        config.env,
-        actuator=config.actuator,
-        eap=config.eap,
-        backend=config.backend,
-        episode_length=config.episode_length,
-        solver_iterations=config.solver_iterations,
-        ls_iterations=config.ls_iterations,
-        ctrl_cost_on=config.ctrl_cost_on,
-        worlds=episodes,
-        eap_in_state=config.eaps is not None,
-        auto_reset=False,
-    )
+    return make(config.env, auto_reset=False, **env_kwargs(config, episodes))
 
 
 def render_fields(pipeline_state: Any, obs: jax.Array) -> dict[str, jax.Array]:

@@ -139,9 +139,9 @@ def worlds(config: TrainConfig) -> int:
     return config.num_runs * per_run
 
 
-def make_envs(config: TrainConfig, *, env: Env | None = None, eval_env: Env | None = None) -> tuple[Env, Env]:
-    """The auto-resetting training env and the evaluation env (no auto-reset) of `config`, unless given."""
-    env_kwargs: dict[str, Any] = dict(
+def env_kwargs(config: TrainConfig, n_worlds: int | None) -> dict[str, Any]:
+    """The `envs.make` keywords of `config`'s environment (what every stack of the run is built with)."""
+    return dict(
         actuator=config.actuator,
         eap=config.eap,
         backend=config.backend,
@@ -149,14 +149,19 @@ def make_envs(config: TrainConfig, *, env: Env | None = None, eval_env: Env | No
         solver_iterations=config.solver_iterations,
         ls_iterations=config.ls_iterations,
         ctrl_cost_on=config.ctrl_cost_on,
-        worlds=worlds(config),
+        worlds=n_worlds,
         eap_in_state=config.eaps is not None,  # an EAP sweep: each run's EAP is a traced value of its env states
         oracle_map=config.oracle_map,
     )
+
+
+def make_envs(config: TrainConfig, *, env: Env | None = None, eval_env: Env | None = None) -> tuple[Env, Env]:
+    """The auto-resetting training env and the evaluation env (no auto-reset) of `config`, unless given."""
+    kwargs = env_kwargs(config, worlds(config))
     if env is None and eval_env is None:  # one trace of the physics for both (envs.TracedOnce)
-        return make_env_pair(config.env, **env_kwargs)
-    env = env or make_env(config.env, **env_kwargs)
-    eval_env = eval_env or make_env(config.env, auto_reset=False, **env_kwargs)
+        return make_env_pair(config.env, **kwargs)
+    env = env or make_env(config.env, **kwargs)
+    eval_env = eval_env or make_env(config.env, auto_reset=False, **kwargs)
     return env, eval_env
 
 
