@@ -19,6 +19,8 @@ docs/mnse.md explains these choices.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import jax
 import jax.numpy as jnp
 import optax
@@ -97,10 +99,10 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         )
         return loss, {}
 
-    def model_th_loss(
-        theta: jax.Array, e: jax.Array, batch: Transition, inverse: PyTree, model: PyTree
-    ) -> tuple[jax.Array, Metrics]:
-        """-mean log p_inv(e | s, s'(f_theta(e))) with s'(a) = s' + g(s, a) - g(s, a_t); p_inv and g held fixed."""
+    def log_pinv_through_model(
+        e: jax.Array, batch: Transition, inverse: PyTree, model: PyTree
+    ) -> Callable[[jax.Array], jax.Array]:
+        """a -> log p_inv(e | s, s'(a)) (B,), s'(a) = s' + g(s, a) - g(s, a_t); p_inv and g held fixed."""
         inverse, model = jax.lax.stop_gradient((inverse, model))
 
         def log_pinv_of_action(a: jax.Array) -> jax.Array:
@@ -109,24 +111,26 @@ def make_mnse(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
             )
             return inverse_dynamics.log_prob(inverse_net.apply(inverse, batch.obs, s_next), e)  # (B,)
 
+        return log_pinv_of_action
+
+    def model_th_loss(
+        theta: jax.Array, e: jax.Array, batch: Transition, inverse: PyTree, model: PyTree
+    ) -> tuple[jax.Array, Metrics]:
+        """-mean log p_inv(e | s, s'(f_theta(e))), through the forward model (`log_pinv_through_model`)."""
+        log_pinv_of_action = log_pinv_through_model(e, batch, inverse, model)
         return pathwise_theta_loss(theta, e, log_pinv_of_action, slope_floor=floor), {}
 
     def joint_th_loss(
         theta: jax.Array, e_policy: jax.Array, batch: Transition, sac_state: SACState, inverse: PyTree, model: PyTree
     ) -> tuple[jax.Array, Metrics]:
         """Eq. 9 for theta: Q through the map on the policy's sample, alpha * gap on the stored inner action."""
-        q_params, inverse, model = jax.lax.stop_gradient((sac_state.q, inverse, model))
+        q_params = jax.lax.stop_gradient(sac_state.q)
         e_stored = batch.extras["e"]
 
         def q_of_action(a: jax.Array) -> jax.Array:
             return jnp.min(sac.q_net.apply(q_params, batch.obs, a), axis=0)  # (B,)
 
-        def log_pinv_of_action(a: jax.Array) -> jax.Array:
-            s_next = residual_next_state(
-                lambda x: model_net.apply(model, batch.obs, x), a, batch.action, batch.next_obs
-            )
-            return inverse_dynamics.log_prob(inverse_net.apply(inverse, batch.obs, s_next), e_stored)  # (B,)
-
+        log_pinv_of_action = log_pinv_through_model(e_stored, batch, inverse, model)
         alpha = jnp.exp(sac_state.log_alpha)
         return joint_theta_loss(theta, e_policy, q_of_action, e_stored, log_pinv_of_action, alpha, floor)
 

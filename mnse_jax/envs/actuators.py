@@ -103,23 +103,6 @@ def oracle_map(e: jax.Array, eap: float | jax.Array, kind: str) -> jax.Array:
     return jnp.sign(e) * (1.0 - eap + eap * jnp.abs(e))
 
 
-class OracleMapWrapper(Wrapper):
-    """Puts ``oracle_map`` in front of the actuator stack: the env (and a control cost charged on u) sees u.
-
-    The EAP is the one the actuator acts with (``info["eap"]`` in an EAP sweep, else the constant).
-    """
-
-    def __init__(self, env: Env, kind: str, eap: float, eap_in_state: bool = False) -> None:
-        super().__init__(env)
-        check_kind(kind)
-        check_eap(eap)
-        self.kind, self.eap, self.eap_in_state = kind, eap, bool(eap_in_state)
-
-    def step(self, state: State, action: jax.Array) -> State:
-        eap = state.info["eap"] if self.eap_in_state else self.eap
-        return self.env.step(state, oracle_map(jnp.clip(action, -1.0, 1.0), eap, self.kind))
-
-
 class ActuatorWrapper(Wrapper):
     """Applies ``apply_actuator(clip(u, -1, 1), eap, kind)`` to every action before the inner step.
 
@@ -161,3 +144,21 @@ class ActuatorWrapper(Wrapper):
         frac = jnp.mean(redundant_mask(u, eap, self.kind).astype(jnp.float32), axis=-1)  # ()
         nstate = self.env.step(state, y)
         return nstate.replace(info={**nstate.info, "redundant_fraction": frac})
+
+
+class OracleMapWrapper(Wrapper):
+    """Puts ``oracle_map`` in front of the actuator stack: the env (and a control cost charged on u) sees u.
+
+    The EAP is the one the actuator acts with (``info["eap"]`` in an EAP sweep, else the constant).
+    """
+
+    def __init__(self, env: Env, kind: str, eap: float, eap_in_state: bool = False) -> None:
+        super().__init__(env)
+        check_kind(kind)
+        check_eap(eap)
+        self.kind, self.eap, self.eap_in_state = kind, eap, bool(eap_in_state)
+
+    eap_of = ActuatorWrapper.eap_of  # the same rule: info["eap"] in a sweep, else the constant
+
+    def step(self, state: State, action: jax.Array) -> State:
+        return self.env.step(state, oracle_map(jnp.clip(action, -1.0, 1.0), self.eap_of(state), self.kind))
