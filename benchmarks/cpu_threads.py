@@ -1,4 +1,4 @@
-"""What one XLA:CPU thread (`PJRT_NPROC=1`, mnse_jax/cpu_threads.py) costs, and whether the CPU deadlock comes back.
+"""What one XLA:CPU thread (`PJRT_NPROC=1`, host/cpu_threads.py) costs, and whether the CPU deadlock comes back.
 
     nice python -m benchmarks.cpu_threads --out results/cpu_threads --arms 2,1 --arm-s 600
 
@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from mnse_jax.metrics import read_metrics
-from mnse_jax.provenance import provenance
+from mnse_jax.host.metrics import read_metrics
+from mnse_jax.host.provenance import provenance
 
 KEYS = [
     "env=halfcheetah",

@@ -19,9 +19,9 @@ from pathlib import Path
 
 CASES = {
     "baseline": """
-from mnse_jax.cli import load_saved_config
-from mnse_jax.policy_io import sizes
-import mnse_jax.policy
+from mnse_jax.config.files import load_saved_config
+from mnse_jax.policy.files import sizes
+import mnse_jax.policy.network
 sizes(load_saved_config(RUN))
 """,
     "load_policy": """
@@ -38,8 +38,8 @@ policy(np.zeros(policy.obs_size, np.float32)).block_until_ready()
 """,
     "full_restore": """
 import jax
-from mnse_jax.checkpoint import Checkpointer
-from mnse_jax.cli import load_saved_config
+from mnse_jax.host.checkpoint import Checkpointer
+from mnse_jax.config.files import load_saved_config
 from mnse_jax.training import make_trainer
 from mnse_jax.training.sharding import Layout
 config = load_saved_config(RUN)
@@ -63,7 +63,7 @@ def measure(run_dir: Path, case: str) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from mnse_jax.provenance import provenance
+    from mnse_jax.host.provenance import provenance
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)

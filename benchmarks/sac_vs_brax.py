@@ -20,8 +20,8 @@ import numpy as np
 
 from benchmarks import brax_shim
 from mnse_jax.config import TrainConfig
-from mnse_jax.metrics import MetricsWriter, read_metrics
-from mnse_jax.provenance import provenance
+from mnse_jax.host.metrics import MetricsWriter, read_metrics
+from mnse_jax.host.provenance import provenance
 from mnse_jax.training.loop import run
 
 # Matched settings (Brax's names on the right). Brax's SAC fixes the target entropy at -0.5 |A|: we match it.

@@ -29,9 +29,9 @@ import jax.numpy as jnp
 
 from benchmarks.throughput.settings import hidden_sizes
 from mnse_jax import TrainConfig
-from mnse_jax.agents import make_agent
-from mnse_jax.provenance import provenance
-from mnse_jax.types import Transition
+from mnse_jax.core.types import Transition
+from mnse_jax.host.provenance import provenance
+from mnse_jax.training.off_policy import make_agent
 
 
 def zero_batch(config: TrainConfig, obs: int, act: int) -> Transition:

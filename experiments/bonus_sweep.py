@@ -23,11 +23,11 @@ from typing import Any
 
 import numpy as np
 
-from mnse_jax.cli import parse_args
+from mnse_jax.analysis.stats import summarize
 from mnse_jax.config import TrainConfig, as_dict
-from mnse_jax.metrics import read_metrics
-from mnse_jax.provenance import provenance
-from mnse_jax.stats import summarize
+from mnse_jax.config.cli import parse_args
+from mnse_jax.host.metrics import read_metrics
+from mnse_jax.host.provenance import provenance
 from mnse_jax.training.loop import load_config, run
 
 COEFS = (5e-3, 1.5e-2, 5e-2, 1.5e-1, 5e-1)

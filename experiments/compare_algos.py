@@ -21,11 +21,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mnse_jax.cli import parse_args
+from mnse_jax.analysis.stats import summarize
 from mnse_jax.config import as_dict
-from mnse_jax.metrics import read_metrics
-from mnse_jax.provenance import provenance
-from mnse_jax.stats import summarize
+from mnse_jax.config.cli import parse_args
+from mnse_jax.host.metrics import read_metrics
+from mnse_jax.host.provenance import provenance
 from mnse_jax.training.loop import run
 
 

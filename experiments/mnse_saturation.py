@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from experiments.compare_algos import header, train_and_summarize
-from mnse_jax.metrics import read_metrics
+from mnse_jax.host.metrics import read_metrics
 
 METHODS = {
     "sac": ["algo=sac"],

@@ -84,10 +84,10 @@ def play(args: PlayArgs) -> dict[str, Path]:
     from PIL import Image
 
     from mnse_jax.envs import traced
-    from mnse_jax.policy_io import load_policy
-    from mnse_jax.render import frames, write_video
-    from mnse_jax.rollout import rollout
-    from mnse_jax.viewer import brax_page, toy_page
+    from mnse_jax.policy.files import load_policy
+    from mnse_jax.policy.render import frames, write_video
+    from mnse_jax.policy.rollout import rollout
+    from mnse_jax.policy.viewer import brax_page, toy_page
 
     policy = load_policy(args.run_dir, seed=args.seed, step=args.step)
     config = policy.config

@@ -15,9 +15,9 @@ from typing import Any
 
 import numpy as np
 
-from mnse_jax.cli import help_text, parse_args
 from mnse_jax.config import ConfigError
-from mnse_jax.interrupt import Interrupted, signal_name
+from mnse_jax.config.cli import help_text, parse_args
+from mnse_jax.host.interrupt import Interrupted, signal_name
 
 
 def _early_signals() -> dict[int, Any]:
@@ -67,7 +67,7 @@ def _main(argv: list[str]) -> int:
     except (ConfigError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    from mnse_jax.metrics import read_metrics
+    from mnse_jax.host.metrics import read_metrics
 
     records = [r for r in read_metrics(result.run_dir / "metrics.jsonl") if "eval/episode_return" in r]
     status = f"interrupted; continue with resume={result.run_dir}" if result.interrupted else "done"

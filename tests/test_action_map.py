@@ -7,7 +7,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mnse_jax import action_map as am
+from mnse_jax.agents.mnse import action_map as am
 
 ACT_DIM, N = 3, 20
 

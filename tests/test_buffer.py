@@ -7,8 +7,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mnse_jax import buffer as buffer_lib
-from mnse_jax import normalization
+from mnse_jax.core import buffer as buffer_lib
+from mnse_jax.core import normalization
 
 
 def items(start: int, n: int) -> dict[str, jax.Array]:

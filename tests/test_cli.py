@@ -9,8 +9,8 @@ from pathlib import Path
 
 import pytest
 
-from mnse_jax.cli import help_text, parse_args
 from mnse_jax.config import SECTIONS, ConfigError
+from mnse_jax.config.cli import help_text, parse_args
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -39,9 +39,6 @@ ERRORS = [
         "error: unknown key mnse.theta_lrr; keys of mnse: mapping_bins, inverse_bins, theta_lr, inverse_lr, "
         "inverse_hidden, theta_estimator, slope_floor, theta_baseline, gap_reward, objective, entropy",
     ),
-    (["algo=mnse", "theta_lr=1e-3"], "error: theta_lr is now mnse.theta_lr"),
-    (["algo=ppo", "ppo_clip=0.3"], "error: ppo_clip is now ppo.clip"),
-    (["algo=noveld", "bonus_coef=0.1"], "error: bonus_coef is now noveld.coef or minred.coef"),
     (["algo=ppo", "ppo.clip=wide"], "error: ppo.clip='wide' is not a valid number"),
     (["algo=ppo", "ppo.clip=0"], "error: ppo.clip=0.0 is out of range; allowed: > 0"),
 ]
@@ -53,6 +50,18 @@ def test_bad_section_keys_exit_2_with_one_line(args, line):
     assert proc.returncode == 2, proc.stderr
     assert proc.stderr.splitlines() == [line]
     assert proc.stdout == ""
+
+
+@pytest.mark.parametrize(
+    ("key", "hint"),
+    [("theta_lr", " (did you mean mnse.theta_lr?)"), ("ppo_clip", " (did you mean ppo.clip?)"), ("bogus", "")],
+)
+def test_an_unknown_key_is_one_line_that_suggests_the_section_key(key, hint):
+    proc = train("algo=mnse", f"{key}=1")
+    assert proc.returncode == 2 and proc.stdout == ""
+    [line] = proc.stderr.splitlines()
+    assert line.startswith(f"error: unknown key {key!r}{hint}; allowed: env, actuator, eap,"), line
+    assert line.endswith("or a dotted key of a section (sac, mnse, td3, noveld, minred, ppo; see --help)"), line
 
 
 def test_help_lists_top_level_keys_then_one_block_per_section():

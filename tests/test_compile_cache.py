@@ -14,8 +14,8 @@ from pathlib import Path
 import jax
 import pytest
 
-from mnse_jax.cli import parse_args
 from mnse_jax.config import ConfigError, TrainConfig
+from mnse_jax.config.cli import parse_args
 from mnse_jax.training.loop import enable_compile_cache, load_config, resumed_config, save_config
 
 TINY = (

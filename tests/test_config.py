@@ -12,11 +12,13 @@ import numpy as np
 import pytest
 import yaml
 
-from mnse_jax.algorithms import ALGORITHMS
-from mnse_jax.cli import load_saved_config, parse_args, save_config
+from mnse_jax.agents.mnse.config import MNSEConfig
+from mnse_jax.agents.registry import ALGORITHMS
+from mnse_jax.agents.td3.config import TD3Config
 from mnse_jax.config import SECTIONS, ConfigError, TrainConfig
-from mnse_jax.sections import MNSEConfig, TD3Config
-from mnse_jax.types import Transition
+from mnse_jax.config.cli import parse_args
+from mnse_jax.config.files import load_saved_config, save_config
+from mnse_jax.core.types import Transition
 
 DATA = Path(__file__).resolve().parent / "data"
 
@@ -63,7 +65,7 @@ def test_overrides_take_dicts_dataclasses_and_dotted_keys():
     assert by_dict.mnse.inverse_hidden == (64, 64)  # a dict merges onto the preset's section
     whole = base.replace(mnse=MNSEConfig(theta_lr=1e-3))  # a dataclass replaces the section
     assert whole.mnse.theta_lr == 1e-3 and whole.mnse.inverse_hidden == (256, 256)
-    with pytest.raises(ConfigError, match=r"^theta_lr is now mnse\.theta_lr$"):
+    with pytest.raises(ConfigError, match=r"^unknown key 'theta_lr' \(did you mean mnse\.theta_lr\?\); allowed: env,"):
         TrainConfig.from_preset("smoke", algo="mnse", theta_lr=1e-3)
     with pytest.raises(ConfigError, match=r"^unknown key mnse\.theta_lrr; keys of mnse: mapping_bins"):
         base.replace(**{"mnse.theta_lrr": 1.0})
@@ -112,7 +114,7 @@ def _batch(n: int = 16, obs: int = 3, act: int = 2) -> Transition:
 
 def test_mnse_theta_lr_from_the_command_line_reaches_the_agent():
     """Adam's first step moves each theta entry by ~lr * sign(g): 10x the learning rate gives a 10x step."""
-    from mnse_jax.agents.mnse import make_mnse
+    from mnse_jax.agents.mnse.agent import make_agent as make_mnse
 
     steps = []
     for lr in ("1e-4", "1e-3"):
@@ -138,44 +140,19 @@ def test_config_yaml_has_only_the_algorithms_sections_and_round_trips(tmp_path):
     assert "theta_lr" not in saved and load_saved_config(tmp_path) == config
 
 
-def _old_form(tmp_path: Path, **changes) -> Path:
-    run_dir = tmp_path / "old"
-    shutil.copytree(DATA / "old_form_run", run_dir)
-    if changes:
-        saved = yaml.safe_load((run_dir / "config.yaml").read_text())
-        (run_dir / "config.yaml").write_text(yaml.safe_dump({**saved, **changes}, sort_keys=False))
-    return run_dir
+def _golden(tmp_path: Path) -> Path:
+    return shutil.copytree(DATA / "golden_run", tmp_path / "golden")
 
 
-def test_an_old_flat_config_yaml_translates_into_sections(tmp_path):
-    config = load_saved_config(_old_form(tmp_path))
-    assert config.algo == "mnse" and config.mnse.theta_lr == 1e-3 and config.mnse.inverse_hidden == (64, 64)
-    assert config.sac.alpha_lr == 1e-3 and config.td3 == TD3Config()  # td3 keys dropped: mnse never read them
-
-
-@pytest.mark.parametrize(
-    ("changes", "message"),
-    [
-        ({"mystery": 1}, r"config\.yaml key 'mystery' is neither a setting of this version nor a former one"),
-        ({"theta_lr": -1.0}, r"its config\.yaml does not validate: mnse\.theta_lr=-1\.0 is out of range"),
-        ({"algo": "ppo2"}, r"algo='ppo2' is not allowed"),
-    ],
-)
-def test_an_untranslatable_old_config_yaml_is_refused_in_one_line(tmp_path, changes, message):
-    run_dir = _old_form(tmp_path, **changes)
-    with pytest.raises(ConfigError, match=rf"^resume='{run_dir}': .*{message}") as err:
-        parse_args([f"resume={run_dir}"])
-    assert "\n" not in str(err.value)
-
-
-def test_resume_of_an_old_form_run_matches_what_the_old_code_wrote(tmp_path):
-    """The old code resumed this run to 5000 steps; the translated configuration gives the same rows, bitwise."""
+def test_resume_of_the_golden_run_matches_its_recorded_rows(tmp_path):
+    """tests/data/golden_run (3000 steps of MNSE on pointmass, with checkpoints) was resumed to 5000 steps once and
+    its rows recorded; resuming it again gives the same rows, bitwise: checkpoints and the training stay compatible."""
     from mnse_jax.training.loop import run
 
-    run_dir = _old_form(tmp_path)
+    run_dir = _golden(tmp_path)
     run(parse_args([f"resume={run_dir}", "total_steps=5000"]))
     got = [json.loads(line) for line in (run_dir / "metrics.jsonl").read_text().splitlines()]
-    want = [json.loads(line) for line in (DATA / "old_form_run_resumed_to_5000.jsonl").read_text().splitlines()]
+    want = [json.loads(line) for line in (DATA / "golden_run_resumed_to_5000.jsonl").read_text().splitlines()]
     drop = lambda r: {k: v for k, v in r.items() if k not in ("time_s", "env_steps_per_s", "run_seed", "run_eap")}
     # Diagnostics added since (the entropies of both bookkeepings, map_log_det) are new keys; the old ones must agree.
     assert all(set(w) <= set(g) for g, w in zip(got, want, strict=True))

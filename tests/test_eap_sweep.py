@@ -37,7 +37,7 @@ def test_eaps_config_grid_labels_and_validation():
 
 
 def test_cli_parses_eaps():
-    from mnse_jax.cli import parse_args
+    from mnse_jax.config.cli import parse_args
 
     assert parse_args(["algo=sac", "eaps=[1.0,0.6,0.4]", "seeds=5"]).eaps == (1.0, 0.6, 0.4)
 
@@ -64,8 +64,8 @@ def test_traced_eap_actuator_equals_the_constant(kind):
 @pytest.mark.slow
 def test_swept_eaps_equal_separate_runs(tmp_path):
     """Every run of `eaps=[0.4,0.2] seeds=2` equals the separate `eap=<v> seed=<s>` run, every chunk (MNSE)."""
-    from mnse_jax.cli import parse_args
-    from mnse_jax.metrics import read_metrics
+    from mnse_jax.config.cli import parse_args
+    from mnse_jax.host.metrics import read_metrics
     from mnse_jax.training.loop import run
 
     common = [*TINY, "algo=mnse", "mnse.inverse_hidden=[16]"]

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy import special
 
-from mnse_jax.entropy import knn_entropy, log_unit_ball_volume, pairwise_sq_dists
+from mnse_jax.core.entropy import knn_entropy, log_unit_ball_volume, pairwise_sq_dists
 
 N = 2000
 

@@ -20,12 +20,12 @@ import numpy as np
 import orbax.checkpoint as ocp
 import pytest
 
-from mnse_jax.algorithms import ALGO_NAMES
-from mnse_jax.checkpoint import Checkpointer
-from mnse_jax.cli import help_text, parse_args
+from mnse_jax.agents.registry import ALGO_NAMES
 from mnse_jax.config import ConfigError, TrainConfig
+from mnse_jax.config.cli import help_text, parse_args
 from mnse_jax.envs.registry import ENV_NAMES
-from mnse_jax.metrics import read_metrics
+from mnse_jax.host.checkpoint import Checkpointer
+from mnse_jax.host.metrics import read_metrics
 from mnse_jax.train import main
 from mnse_jax.training import guard, make_trainer
 from mnse_jax.training.failures import Diverged

@@ -13,8 +13,8 @@ from pathlib import Path
 
 import pytest
 
-from mnse_jax.cli import parse_args
 from mnse_jax.config import ConfigError, TrainConfig
+from mnse_jax.config.cli import parse_args
 from mnse_jax.train import main
 from mnse_jax.training.guard import run_names
 from mnse_jax.training.loop import run
@@ -288,7 +288,7 @@ def test_the_bootstrap_statistics_raise_no_warning():
 
     import numpy as np
 
-    from mnse_jax import stats
+    from mnse_jax.analysis import stats
 
     with warnings.catch_warnings():
         warnings.simplefilter("error")

@@ -10,8 +10,8 @@ import numpy as np
 import optax
 import pytest
 
-from mnse_jax import inverse_dynamics as inv
-from mnse_jax.losses.mnse import inverse_dynamics_loss
+from mnse_jax.agents.mnse import inverse_dynamics as inv
+from mnse_jax.agents.mnse.losses import inverse_dynamics_loss
 
 
 @pytest.mark.parametrize("n_bins", [20, 7])

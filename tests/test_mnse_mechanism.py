@@ -22,11 +22,11 @@ import optax
 import pytest
 from jax.scipy.stats import norm
 
-from mnse_jax import action_map as am
-from mnse_jax import inverse_dynamics as inv
+from mnse_jax.agents.mnse import action_map as am
+from mnse_jax.agents.mnse import inverse_dynamics as inv
+from mnse_jax.agents.mnse import losses as mnse
+from mnse_jax.agents.mnse.forward_model import ForwardModel, model_loss
 from mnse_jax.envs.actuators import apply_actuator, redundant_mask
-from mnse_jax.forward_model import ForwardModel, model_loss
-from mnse_jax.losses import mnse
 
 EAP, SD, N_BINS, FLOOR = 0.4, 0.05, 20, 0.1
 BATCH, STEPS, THETA_LR, MODEL_LR = 1024, 300, 0.05, 3e-3

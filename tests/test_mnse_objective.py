@@ -19,12 +19,12 @@ import optax
 import pytest
 from jax.scipy.stats import norm
 
-from mnse_jax import action_map as am
-from mnse_jax import inverse_dynamics as inv
+from mnse_jax.agents.mnse import action_map as am
+from mnse_jax.agents.mnse import inverse_dynamics as inv
+from mnse_jax.agents.mnse import losses as mnse
+from mnse_jax.agents.sac.losses import make_sac_losses
+from mnse_jax.core.networks import GaussianPolicy, TwinQ, init_actor_critic
 from mnse_jax.envs.actuators import apply_actuator
-from mnse_jax.losses import mnse
-from mnse_jax.losses.sac import make_sac_losses
-from mnse_jax.networks import GaussianPolicy, TwinQ, init_actor_critic
 
 EAP, SD, M, FLOOR = 0.4, 0.05, 20, 0.1
 GRID = -1.0 + (2.0 * jnp.arange(M * 8) + 1.0) / (M * 8)  # e (or a) midpoints, 8 per bin
@@ -245,9 +245,9 @@ def test_applied_entropy_bookkeeping_is_eq8() -> None:
 def test_agent_fits_p_inv_on_the_inner_action_its_objective_names(objective: str) -> None:
     """joint: p_inv's NLL is on the stored inner action extras["e"] (Algorithm 1, line 6); paper: on f^{-1}(a_t)
     under the current map. The batch's stored e differs from f^{-1}(a), so the two cannot be confused."""
-    from mnse_jax.agents.mnse import make_mnse
+    from mnse_jax.agents.mnse.agent import make_agent as make_mnse
     from mnse_jax.config import TrainConfig
-    from mnse_jax.types import Transition
+    from mnse_jax.core.types import Transition
 
     config = TrainConfig.from_preset(
         "smoke", algo="mnse", env="onestep", hidden=(16,), **{"mnse.objective": objective, "mnse.inverse_hidden": [16]}

@@ -18,7 +18,7 @@ ROOT = Path(__file__).resolve().parents[1]  # where `python -m experiments.x` fi
 def test_configurations_cover_the_grid():
     """Four settings (ant y/u, halfcheetah y, hopper's dead zone) x seven methods, each with its own keys; every
     configuration's keys build a valid TrainConfig."""
-    from mnse_jax.cli import parse_args
+    from mnse_jax.config.cli import parse_args
 
     assert len(mnse_saturation.CONFIGS) == 4 * 7
     args = mnse_saturation.config_args("ant_u_mnse_paper", seeds=5, steps=1_000_000)

@@ -9,7 +9,7 @@ import jax
 import numpy as np
 import pytest
 
-from mnse_jax import action_map
+from mnse_jax.agents.mnse import action_map
 from mnse_jax.config import TrainConfig
 from mnse_jax.training import make_trainer
 from mnse_jax.training.loop import run
@@ -141,7 +141,7 @@ def test_cli_runs_mnse_on_a_tiny_environment(tmp_path):
 
 def test_env_ant_eap_alone_trains_mnse():
     """`python -m mnse_jax.train env=ant eap=0.4` trains MNSE, with the control cost where the env charges it."""
-    from mnse_jax.cli import parse_args
+    from mnse_jax.config.cli import parse_args
 
     config = parse_args(["env=ant", "eap=0.4"])
     assert config.algo == "mnse" and config.ctrl_cost_on == "y" and config.mnse.slope_floor == 0.1

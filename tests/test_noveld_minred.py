@@ -15,15 +15,18 @@ import pytest
 from scipy import stats
 from test_run import cli  # the same subprocess helper as the SAC / MNSE CLI tests
 
-from mnse_jax.agents.minred import ActionModel, make_minred
-from mnse_jax.agents.noveld import OBS_CLIP, make_noveld
-from mnse_jax.agents.sac import make_sac, make_sac_parts
+from mnse_jax.agents import bonus
+from mnse_jax.agents.minred.agent import ActionModel
+from mnse_jax.agents.minred.agent import make_agent as make_minred
+from mnse_jax.agents.noveld.agent import OBS_CLIP
+from mnse_jax.agents.noveld.agent import make_agent as make_noveld
+from mnse_jax.agents.sac.agent import make_agent as make_sac
+from mnse_jax.agents.sac.agent import make_sac_parts
+from mnse_jax.agents.sac.losses import make_sac_losses
 from mnse_jax.config import ConfigError, TrainConfig
-from mnse_jax.losses import bonus
-from mnse_jax.losses.sac import make_sac_losses
-from mnse_jax.networks import MLP
-from mnse_jax.types import Transition
-from mnse_jax.update import gradient_update
+from mnse_jax.core.networks import MLP
+from mnse_jax.core.types import Transition
+from mnse_jax.core.update import gradient_update
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -318,8 +321,8 @@ def test_bonus_coefs_config_grid_and_validation():
 def test_bonus_sweep_vmapped_coefficients_equal_separate_runs(tmp_path):
     """Run 1 of a two-coefficient sweep is the separate run with that coefficient; the summary says so."""
     from experiments import bonus_sweep
-    from mnse_jax.cli import parse_args
-    from mnse_jax.metrics import read_metrics
+    from mnse_jax.config.cli import parse_args
+    from mnse_jax.host.metrics import read_metrics
     from mnse_jax.training.loop import run
 
     summary = bonus_sweep.main(

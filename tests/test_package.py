@@ -1,4 +1,5 @@
-"""The package's shape: no import cycle among its modules, no module over ~300 lines, the documented API imports."""
+"""The package's shape: no import cycle among its modules (counting `TYPE_CHECKING` and function-level imports), no
+module over ~300 lines, the documented API imports, and every registered algorithm is one folder of the same parts."""
 
 from __future__ import annotations
 
@@ -44,8 +45,8 @@ def imported_modules(module: str, node: ast.Import | ast.ImportFrom) -> set[str]
 def import_graph(*, function_level: bool) -> dict[str, set[str]]:
     """Module -> the package's modules it imports at module level (and inside functions, if `function_level`).
 
-    Imports under `if TYPE_CHECKING:` never run and are left out; a package's `__init__` that a submodule's import
-    runs first is not an edge (it is the parent, not an import of the code).
+    Imports under `if TYPE_CHECKING:` count too (a type checker follows them); a package's `__init__` that a
+    submodule's import runs first is not an edge (it is the parent, not an import of the code).
     """
     graph: dict[str, set[str]] = {}
     for module, path in MODULES.items():
@@ -55,8 +56,6 @@ def import_graph(*, function_level: bool) -> dict[str, set[str]]:
             for node in nodes:
                 if isinstance(node, ast.Import | ast.ImportFrom) and (top or function_level):
                     edges |= imported_modules(module, node)
-                elif isinstance(node, ast.If) and is_type_checking(node):
-                    continue
                 inner_top = top and not isinstance(node, ast.FunctionDef | ast.AsyncFunctionDef | ast.Lambda)
                 for field in ("body", "orelse", "finalbody", "handlers"):
                     visit(getattr(node, field, []), inner_top)
@@ -103,7 +102,7 @@ def test_the_cycle_finder_finds_a_cycle():
 def test_the_graph_sees_the_package_imports():
     graph = import_graph(function_level=False)
     assert "mnse_jax.training.base" in graph["mnse_jax.training.off_policy"]
-    assert "mnse_jax.normalization" in graph["mnse_jax.training.base"]  # `from mnse_jax import normalization`
+    assert "mnse_jax.core.normalization" in graph["mnse_jax.training.base"]  # `from mnse_jax.core import normalization`
     assert "mnse_jax.training.loop" not in graph["mnse_jax.train"]  # imported inside main() only
     assert "mnse_jax.training.loop" in import_graph(function_level=True)["mnse_jax.train"]
 
@@ -131,10 +130,10 @@ def test_documented_public_api_imports():
     import mnse_jax
 
     for name in ("forward", "inverse", "log_det_jacobian"):
-        assert callable(getattr(mnse_jax.action_map, name)), name
+        assert callable(getattr(mnse_jax.agents.mnse.action_map, name)), name
     for name in ("make", "saturation", "deadzone"):
         assert callable(getattr(mnse_jax.envs, name)), name
-    assert mnse_jax.toy.__name__ == "mnse_jax.toy"
+    assert mnse_jax.analysis.toy.__name__ == "mnse_jax.analysis.toy"
     for name in mnse_jax.__all__:
         assert getattr(mnse_jax, name) is not None, name
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
@@ -144,3 +143,32 @@ def test_documented_public_api_imports():
 def test_every_module_imports():
     for module in MODULES:
         importlib.import_module(module)
+
+
+def test_every_registered_algorithm_is_one_folder_with_its_parts():
+    """`agents/<name>/` holds `agent.py` with `make_agent`, and a `config.py` for each section the algorithm owns;
+    the registry needs nothing else (docs: "adding an algorithm")."""
+    import dataclasses
+
+    from mnse_jax.agents.registry import ALGORITHMS, SECTIONS
+    from mnse_jax.config import TrainConfig
+
+    folders = {p.parent.name for p in (PACKAGE / "agents").glob("*/agent.py")}
+    assert folders == set(ALGORITHMS), "an agents/ folder without a registry line, or the reverse"
+    for name, algorithm in ALGORITHMS.items():
+        assert callable(algorithm.make_agent), name
+        assert algorithm.module.__name__ == f"mnse_jax.agents.{name}.agent"
+        if name in SECTIONS:  # the section the algorithm owns lives in its folder
+            assert SECTIONS[name].__module__ == f"mnse_jax.agents.{name}.config", name
+    fields = [f.name for f in dataclasses.fields(TrainConfig)]
+    assert fields[-len(SECTIONS) :] == list(SECTIONS)  # one TrainConfig field per section, none declared by hand
+    assert ALGORITHMS["mnse"].step_metrics is not None and ALGORITHMS["sac"].step_metrics is None
+
+
+def test_the_graph_counts_type_checking_imports():
+    """A cycle through an `if TYPE_CHECKING:` import is a cycle: the graph has the edge of such an import."""
+    assert (
+        "if TYPE_CHECKING:\n    from mnse_jax.training.base import Trainer"
+        in MODULES["mnse_jax.training.memory"].read_text()
+    )
+    assert "mnse_jax.training.base" in import_graph(function_level=False)["mnse_jax.training.memory"]

@@ -13,9 +13,9 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mnse_jax import action_map
+from mnse_jax.agents.mnse import action_map
 from mnse_jax.config import TrainConfig
-from mnse_jax.metrics import read_metrics
+from mnse_jax.host.metrics import read_metrics
 from mnse_jax.training.loop import run
 
 TINY = dict(
@@ -65,7 +65,7 @@ def policies(run_dir: Path) -> dict[int, object]:
 
 def test_load_policy_reproduces_the_logged_evaluation(run_dir: Path, policies: dict) -> None:
     """The deterministic policy on the last evaluation's episodes gives the return the run logged, bit for bit."""
-    from mnse_jax.rollout import rollout
+    from mnse_jax.policy.rollout import rollout
 
     last = [r for r in read_metrics(run_dir / "metrics.jsonl") if "eval/episode_return" in r][-1]
     for i, seed in enumerate(last["run_seed"]):
@@ -77,7 +77,7 @@ def test_load_policy_reproduces_the_logged_evaluation(run_dir: Path, policies: d
 
 def test_the_policy_acts_through_the_learned_map(policies: dict) -> None:
     """MNSE's action is f_theta(tanh(loc)), what the env receives; a key samples the stochastic policy."""
-    from mnse_jax.networks import GaussianPolicy
+    from mnse_jax.core.networks import GaussianPolicy
 
     policy = policies[1]
     theta = policy.leaves["agent/theta"]
@@ -101,8 +101,8 @@ def test_the_policy_acts_through_the_learned_map(policies: dict) -> None:
 def test_the_exported_file_round_trips_bitwise(run_dir: Path, policies: dict) -> None:
     """policy.msgpack re-serializes to the same bytes, holds the checkpoint's leaves exactly, and acts the same."""
     from mnse_jax import load_policy
-    from mnse_jax.policy import export_bytes, read_export
-    from mnse_jax.policy_io import checkpoint_steps, read_step
+    from mnse_jax.policy.files import checkpoint_steps, read_step
+    from mnse_jax.policy.network import export_bytes, read_export
 
     path = run_dir / "policy.msgpack"
     text, obs_size, act_size, leaves = read_export(path)
@@ -154,7 +154,7 @@ def test_play_writes_a_video_that_moves(run_dir: Path, policies: dict, tmp_path:
     import imageio.v3 as iio
 
     from mnse_jax.play import main
-    from mnse_jax.rollout import rollout
+    from mnse_jax.policy.rollout import rollout
 
     assert main([str(run_dir), "seed=1", "steps=30", "episodes=2", f"out={tmp_path}"]) == 0
     lengths = rollout(policies[1], 2, steps=30).lengths
@@ -223,7 +223,7 @@ def test_mujoco_renders_ant_frames_into_a_video(tmp_path: Path) -> None:
     import imageio.v3 as iio
     import mujoco
 
-    from mnse_jax.render import _mujoco_frames, _panel, write_video
+    from mnse_jax.policy.render import _mujoco_frames, _panel, write_video
 
     model = mujoco.MjModel.from_xml_path(str(Path(brax.__file__).parent / "envs" / "assets" / "ant.xml"))
     data = mujoco.MjData(model)
@@ -269,8 +269,8 @@ def _shows_a_scene(image: np.ndarray) -> bool:
 
 def test_the_toy_page_plays_in_chromium(policies: dict, tmp_path: Path) -> None:
     """The 2-D page needs no network: its canvas shows the arena, the goal and the mass."""
-    from mnse_jax.rollout import rollout
-    from mnse_jax.viewer import toy_page
+    from mnse_jax.policy.rollout import rollout
+    from mnse_jax.policy.viewer import toy_page
 
     page = tmp_path / "toy.html"
     page.write_text(toy_page(rollout(policies[0], 1, steps=20), "pointmass"))
@@ -283,7 +283,7 @@ def test_the_brax_page_shows_the_ant_in_chromium(tmp_path: Path) -> None:
     import mujoco
     from brax.io import mjcf
 
-    from mnse_jax.viewer import LIB_FILES, brax_html
+    from mnse_jax.policy.viewer import LIB_FILES, brax_html
 
     libs = Path(os.environ.get("MNSE_VIEWER_LIBS", "/nonexistent"))
     if not all((libs / f).is_file() for f in LIB_FILES):

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from mnse_jax.config import ConfigError, TrainConfig
-from mnse_jax.metrics import read_metrics
+from mnse_jax.host.metrics import read_metrics
 from mnse_jax.training.loop import run
 from mnse_jax.training.programs import commit as run_commit
 
@@ -169,7 +169,7 @@ def test_cli_rejects_bad_input_in_one_line(tmp_path, arg, message):
 def test_cli_help_lists_every_key(tmp_path):
     proc = cli("--help", cwd=tmp_path)
     assert proc.returncode == 0
-    from mnse_jax.sections import SECTIONS, section_fields
+    from mnse_jax.config import SECTIONS, section_fields
 
     keys = [f for f in TrainConfig.__dataclass_fields__ if f not in SECTIONS]
     keys += [f"{s}.{f}" for s in SECTIONS for f in section_fields(s)]
@@ -208,7 +208,7 @@ def test_cli_rejects_a_run_that_would_never_train(tmp_path):
 def test_cli_resume_starts_from_the_saved_configuration(tmp_path):
     """`resume=DIR` alone finishes the saved run; a resumable key given with it is checked against the saved
     values (a short smoke run extended to 1600 steps is valid, though the default learning_starts is 10000)."""
-    from mnse_jax.cli import parse_args
+    from mnse_jax.config.cli import parse_args
     from mnse_jax.training.loop import save_config
 
     saved = tiny(total_steps=800)
@@ -217,27 +217,6 @@ def test_cli_resume_starts_from_the_saved_configuration(tmp_path):
     assert same.replace(resume=None) == saved
     longer = parse_args([f"resume={tmp_path}", "total_steps=1600", "progress=false"])
     assert (longer.total_steps, longer.learning_starts, longer.hidden) == (1600, saved.learning_starts, saved.hidden)
-
-
-def test_an_off_policy_checkpoint_written_before_the_training_package_restores(tmp_path):
-    """tests/data/old_form_run was written by the code before `mnse_jax.training`: its state restores as is."""
-    import shutil
-    from pathlib import Path
-
-    from mnse_jax.checkpoint import Checkpointer
-    from mnse_jax.training import make_trainer
-    from mnse_jax.training.loop import load_config
-    from mnse_jax.training.programs import seed_keys
-
-    old = shutil.copytree(Path(__file__).parent / "data" / "old_form_run", tmp_path / "old")
-    config = load_config(old)
-    trainer = make_trainer(config)
-    with Checkpointer(old / "checkpoints") as ckpt:
-        step = ckpt.latest_step()
-        state = ckpt.restore(step, jax.eval_shape(jax.vmap(trainer.init), seed_keys(config)))
-    record = read_metrics(old / "metrics.jsonl")[step - 1]
-    assert record["chunk"] == step and int(state.env_steps[0]) == record["env_steps"]
-    assert int(state.updates[0]) == record["updates"]
 
 
 def test_sweep_values_come_from_the_registry():

@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from scipy import integrate
 
-from mnse_jax import networks
-from mnse_jax.losses.sac import make_sac_losses
-from mnse_jax.types import Transition
+from mnse_jax.agents.sac.losses import make_sac_losses
+from mnse_jax.core import networks
+from mnse_jax.core.types import Transition
 
 GAMMA, SCALE, TARGET_ENTROPY = 0.9, 2.0, -1.5
 

@@ -19,8 +19,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mnse_jax.cli import parse_args
 from mnse_jax.config import ConfigError, TrainConfig
+from mnse_jax.config.cli import parse_args
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -137,7 +137,7 @@ def test_two_processes_through_jax_distributed(sharded, tmp_path):
         )
     outs = [p.communicate(timeout=600) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outs[0][1][-2000:] + outs[1][1][-2000:]
-    from mnse_jax.metrics import read_metrics
+    from mnse_jax.host.metrics import read_metrics
 
     rows = [
         {k: v for k, v in r.items() if k not in ("env_steps_per_s", "time_s")}

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from mnse_jax.stats import aggregates, bootstrap_ci, improvement, iqm, summarize
+from mnse_jax.analysis.stats import aggregates, bootstrap_ci, improvement, iqm, summarize
 
 
 def test_iqm_hand_computed() -> None:

@@ -1,5 +1,5 @@
 """A run that cannot hang silently (docs/failures.md): signals during start-up, a chunk and a save, the stall
-watchdog, an unreachable coordinator, and the one-thread XLA:CPU pool (mnse_jax/cpu_threads.py).
+watchdog, an unreachable coordinator, and the one-thread XLA:CPU pool (mnse_jax/host/cpu_threads.py).
 
 The runs are child processes of the command line (`tests/data/blocked_run.py` makes one step block forever inside a
 compiled call, as the CPU deadlock did); each test asserts the exit status, the stderr lines and that the run
@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 
-from mnse_jax import cpu_threads
+from mnse_jax.host import cpu_threads
 from mnse_jax.train import main
 from mnse_jax.training.watchdog import Watchdog
 

@@ -8,11 +8,12 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mnse_jax.agents.td3 import exploration_action, make_td3
+from mnse_jax.agents.td3.agent import exploration_action
+from mnse_jax.agents.td3.agent import make_agent as make_td3
+from mnse_jax.agents.td3.losses import make_td3_losses, smoothed_target_action
 from mnse_jax.config import ConfigError, TrainConfig
-from mnse_jax.losses.td3 import make_td3_losses, smoothed_target_action
+from mnse_jax.core.types import Transition
 from mnse_jax.training import make_trainer
-from mnse_jax.types import Transition
 
 GAMMA, SCALE, NOISE, CLIP = 0.9, 2.0, 0.2, 0.5
 

@@ -18,9 +18,9 @@ import optax
 import pytest
 from jax.scipy.stats import norm
 
-from mnse_jax import action_map as am
-from mnse_jax import inverse_dynamics as inv
-from mnse_jax.losses import mnse
+from mnse_jax.agents.mnse import action_map as am
+from mnse_jax.agents.mnse import inverse_dynamics as inv
+from mnse_jax.agents.mnse import losses as mnse
 
 N_MAP, M_BINS = 6, 4
 MU, SIG, SD, TAU = 0.3, 0.5, 0.3, 0.4

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from mnse_jax.config import ConfigError, TrainConfig
-from mnse_jax.networks import TwinQ
+from mnse_jax.core.networks import TwinQ
 from mnse_jax.training.loop import run
 
 

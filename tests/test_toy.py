@@ -1,4 +1,4 @@
-"""Tests of mnse_jax.toy against quadrature, Monte Carlo, finite differences and hand-derived identities."""
+"""Tests of mnse_jax.analysis.toy against quadrature, Monte Carlo, finite differences and hand-derived identities."""
 
 from __future__ import annotations
 
@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy import integrate, stats
 
-from mnse_jax import toy
+from mnse_jax.analysis import toy
 
 MUS = (-3.0, -1.5, -0.5, 0.0, 0.7, 2.0)
 SIGMAS = (0.2, 0.5, 1.0, 1.5, 2.0, 3.0)

@@ -9,8 +9,8 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mnse_jax.checkpoint import Checkpointer
 from mnse_jax.config import TrainConfig
+from mnse_jax.host.checkpoint import Checkpointer
 from mnse_jax.training import make_trainer
 from mnse_jax.training.programs import commit
 
@@ -178,8 +178,8 @@ def test_evaluation_on_an_auto_resetting_env_equals_the_default_eval_env():
 @pytest.mark.perf
 def test_mnse_update_lowers_without_gather_or_scatter():
     """The action map and the inverse-dynamics likelihood use masked sums: no scatter-add in the gradient."""
-    from mnse_jax.agents import make_agent
-    from mnse_jax.types import Transition
+    from mnse_jax.core.types import Transition
+    from mnse_jax.training.off_policy import make_agent
 
     agent, b = make_agent(tiny(algo="mnse"), 4, 2), 16
     batch = Transition(

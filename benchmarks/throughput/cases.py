@@ -14,14 +14,13 @@ import jax.numpy as jnp
 from benchmarks.throughput.harness import compile_timed, maybe_profile, median, program_memory, timed
 from benchmarks.throughput.settings import base_config, floats, ints, train_config
 from benchmarks.throughput.variants import variant
-from mnse_jax.agents import make_agent
 from mnse_jax.config import TrainConfig
+from mnse_jax.core.types import Transition
 from mnse_jax.envs import make as make_env
 from mnse_jax.envs import spec
 from mnse_jax.training import make_trainer
-from mnse_jax.training.off_policy import make_update_agent
+from mnse_jax.training.off_policy import make_agent, make_update_agent
 from mnse_jax.training.programs import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
-from mnse_jax.types import Transition
 
 
 def physics_case(env: Any, n: int, steps: int, repeats: int) -> dict[str, Any]:

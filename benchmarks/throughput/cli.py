@@ -11,7 +11,7 @@ from benchmarks.throughput.harness import Bench
 from benchmarks.throughput.report import table
 from benchmarks.throughput.sections import RUNNERS
 from benchmarks.throughput.settings import JSON_NAME, parse, words
-from mnse_jax.provenance import provenance
+from mnse_jax.host.provenance import provenance
 
 
 def main(argv: list[str] | None = None) -> dict[str, Any]:

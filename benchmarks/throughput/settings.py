@@ -9,11 +9,10 @@ import math
 from pathlib import Path
 from typing import Any
 
-from mnse_jax import algorithms
-from mnse_jax.cli import FIELDS
-from mnse_jax.config import TrainConfig
-from mnse_jax.sections import SECTIONS as CONFIG_SECTIONS
-from mnse_jax.sections import section_fields
+from mnse_jax.agents import registry as algorithms
+from mnse_jax.config import SECTIONS as CONFIG_SECTIONS
+from mnse_jax.config import TrainConfig, section_fields
+from mnse_jax.config.cli import FIELDS
 
 # Default order: compile first, so its numbers are those of a cold process (as a user's first run); physics
 # last, the least likely to change between commits, so a tight --budget-s cuts it first.

@@ -36,7 +36,7 @@ class Stream:
 def run_ours(spec: Spec, args: Any, out: Stream) -> None:
     import jax
 
-    from mnse_jax.cli import parse_args
+    from mnse_jax.config.cli import parse_args
     from mnse_jax.training import make_trainer
     from mnse_jax.training.programs import commit, compile_ahead, compile_trainer, seed_keys
 

@@ -68,7 +68,7 @@ class Job:
         return out / self.figure / self.env / self.name
 
     def estimate_s(self) -> float:
-        from mnse_jax.cli import parse_args
+        from mnse_jax.config.cli import parse_args
 
         config = parse_args(list(self.keys))
         single, cap = SPS[self.algo]

@@ -15,8 +15,8 @@ import time
 from pathlib import Path
 
 from experiments.paper.grid import Job
-from mnse_jax.cli import parse_args
-from mnse_jax.metrics import read_metrics
+from mnse_jax.config.cli import parse_args
+from mnse_jax.host.metrics import read_metrics
 from mnse_jax.training.loop import CONFIG_FILE, METRICS_FILE, run
 
 JOB_FILE = "job.json"

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from experiments.paper.runner import JOB_FILE
-from mnse_jax.metrics import read_metrics
+from mnse_jax.host.metrics import read_metrics
 from mnse_jax.training.loop import METRICS_FILE
 
 RETURN = "eval/episode_return"
@@ -81,7 +81,7 @@ def label(run: dict[str, Any]) -> str:
 
 def statistics(runs: list[dict[str, Any]], *, reps: int = 2000) -> dict[str, Any]:
     """Per group and algorithm: IQM and mean with 95 % stratified bootstrap intervals; P(MNSE > each baseline)."""
-    from mnse_jax.stats import aggregates, improvement
+    from mnse_jax.analysis.stats import aggregates, improvement
 
     cells: dict[str, dict[str, list[float]]] = {}
     steps: dict[str, dict[str, int]] = {}

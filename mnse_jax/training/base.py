@@ -16,13 +16,13 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from mnse_jax import normalization
 from mnse_jax.config import TrainConfig
+from mnse_jax.core import normalization
+from mnse_jax.core.types import Agent, Metrics, PyTree
 from mnse_jax.envs import Env, State
 from mnse_jax.envs import make as make_env
 from mnse_jax.envs import make_pair as make_env_pair
 from mnse_jax.training.guard import finite_report
-from mnse_jax.types import Agent, Metrics, PyTree
 
 Norm = Callable[[normalization.RunningStats, jax.Array], jax.Array]
 """`norm(stats, raw obs)`: the observation the policy sees."""

@@ -9,10 +9,10 @@ import jax
 import jax.numpy as jnp
 
 from mnse_jax.config import TrainConfig
-from mnse_jax.entropy import knn_entropy
+from mnse_jax.core.entropy import knn_entropy
+from mnse_jax.core.types import Agent, Metrics
 from mnse_jax.envs import Env, State
 from mnse_jax.training.base import Norm, with_eap
-from mnse_jax.types import Agent, Metrics
 
 
 def make_evaluate(config: TrainConfig, eval_env: Env, agent: Agent, norm: Norm) -> Callable[[Any], Metrics]:

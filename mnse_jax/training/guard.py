@@ -26,8 +26,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
+from mnse_jax.core.types import Metrics
 from mnse_jax.training.failures import Diverged
-from mnse_jax.types import Metrics
 
 FLAG = "nonfinite/"
 RETURN, EPISODES = "train/episode_return", "train/episodes"

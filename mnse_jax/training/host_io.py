@@ -10,7 +10,7 @@ import jax
 import numpy as np
 
 from mnse_jax.config import TrainConfig
-from mnse_jax.metrics import read_metrics
+from mnse_jax.host.metrics import read_metrics
 
 METRICS_FILE = "metrics.jsonl"
 CURVE_FILE = "learning_curve.png"
@@ -52,7 +52,7 @@ def short_return(record: dict[str, Any]) -> str:
 def plot_curve(run_dir: Path) -> None:
     """`learning_curve.png` of the run directory's metrics (a note instead without matplotlib)."""
     try:
-        from mnse_jax.plotting import plot_learning_curves
+        from mnse_jax.analysis.plotting import plot_learning_curves
     except ImportError as err:  # matplotlib is optional on headless compute hosts
         print(f"note: no {CURVE_FILE} ({err})")
         return

@@ -17,16 +17,16 @@ from pathlib import Path
 
 import jax
 
-from mnse_jax import cpu_threads
-from mnse_jax.checkpoint import Checkpointer, CheckpointMismatch
-from mnse_jax.cli import CONFIG_FILE, load_saved_config, save_config
 from mnse_jax.config import ConfigError, TrainConfig
-from mnse_jax.hard_exit import whole_writes
-from mnse_jax.interrupt import GracefulInterrupt
-from mnse_jax.metrics import drop_records_after
-from mnse_jax.policy_io import write_export
-from mnse_jax.tensorboard import metrics_writer
-from mnse_jax.training import distributed, guard, make_trainer, rundir, watchdog
+from mnse_jax.config.files import CONFIG_FILE, load_saved_config, save_config
+from mnse_jax.host import cpu_threads
+from mnse_jax.host.checkpoint import Checkpointer, CheckpointMismatch
+from mnse_jax.host.hard_exit import whole_writes
+from mnse_jax.host.interrupt import GracefulInterrupt
+from mnse_jax.host.metrics import drop_records_after
+from mnse_jax.host.tensorboard import metrics_writer
+from mnse_jax.policy.files import write_export
+from mnse_jax.training import distributed, guard, rundir, watchdog
 from mnse_jax.training.base import LoopState, Trainer
 from mnse_jax.training.failures import quiet_writes, run_errors, start_errors
 from mnse_jax.training.host_io import (  # noqa: F401 (CURVE_FILE, METRICS_FILE: names of this module)
@@ -43,6 +43,7 @@ from mnse_jax.training.programs import compile_ahead, parallel_compile_on
 from mnse_jax.training.resume import check_same_run, resumed_config, run_record
 from mnse_jax.training.sharding import Layout
 from mnse_jax.training.stops import EXIT_STALLED, RunStatus
+from mnse_jax.training.trainers import make_trainer
 
 
 @dataclass(frozen=True)
@@ -105,7 +106,7 @@ def run(
 
     `max_chunks` stops after that many chunks of this call (the run stays resumable), for tests and time budgets.
     `config.compile_cache` is enabled before anything compiles (see `enable_compile_cache`). A first SIGINT/SIGTERM
-    during the chunks stops after the chunk's checkpoint, a second ends the process at once (`mnse_jax.interrupt`);
+    during the chunks stops after the chunk's checkpoint, a second ends the process at once (`mnse_jax.host.interrupt`);
     one before the first chunk raises `interrupt.Interrupted` (a KeyboardInterrupt), or with `exit_on_signal` (the
     command line) ends the process at once with one line. `config.stall_timeout_s` bounds every chunk and evaluation.
     """

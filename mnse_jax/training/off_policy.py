@@ -13,10 +13,11 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from mnse_jax import algorithms, normalization
-from mnse_jax import buffer as buffer_lib
-from mnse_jax.agents import make_agent
+from mnse_jax.agents import registry as algorithms
 from mnse_jax.config import TrainConfig
+from mnse_jax.core import buffer as buffer_lib
+from mnse_jax.core import normalization
+from mnse_jax.core.types import Agent, Metrics, PyTree, Transition
 from mnse_jax.envs import Env, spec
 from mnse_jax.training.base import (
     HasAgent,
@@ -32,7 +33,6 @@ from mnse_jax.training.base import (
     track_episodes,
 )
 from mnse_jax.training.evaluate import make_evaluate
-from mnse_jax.types import Agent, Metrics, PyTree, Transition
 
 
 @struct.dataclass
@@ -50,6 +50,15 @@ class TrainState(LoopState, HasBuffer):
     key, eval_key, env_steps, updates, episode_return (dataclass fields follow the reversed method resolution
     order: `HasAgent`, `HasBuffer`, `LoopState`).
     """
+
+
+def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
+    """The off-policy agent of `config.algo` (its `agents/<algo>/agent.py`), sized for the environment."""
+    algorithm = algorithms.get(config.algo)
+    if algorithm.trainer != "off_policy":
+        off = [a.name for a in algorithms.ALGORITHMS.values() if a.trainer == "off_policy"]
+        raise ValueError(f"algo={config.algo!r} has no off-policy agent; allowed: {', '.join(off)}")
+    return algorithm.make_agent(config, obs_size, act_size)
 
 
 def make_update_agent(
@@ -80,11 +89,11 @@ def make_off_policy_trainer(config: TrainConfig, *, env: Env | None = None, eval
     """Build the environments, the agent and the pure training functions for `config` (an off-policy algo)."""
     env, eval_env = make_envs(config, env=env, eval_env=eval_env)
     obs_size, act_size = spec(env)
+    algorithm = algorithms.get(config.algo)
     agent = make_agent(config, obs_size, act_size)
     n_envs = config.num_envs
     reset_fn, step_fn = jax.vmap(jax.jit(env.reset)), jax.vmap(jax.jit(env.step))  # one wrapper trace: prefill, chunk
-    algorithm = algorithms.get(config.algo)
-    step_metrics = algorithm.load("step_metrics") if algorithm.step_metrics else None
+    step_metrics = algorithm.step_metrics
     norm = observation_norm(config)
 
     def init(key: jax.Array) -> TrainState:

@@ -22,11 +22,13 @@ import jax
 import jax.numpy as jnp
 from flax import struct
 
-from mnse_jax import algorithms, normalization
-from mnse_jax.agents.ppo import PPOState, make_ppo_agent
+from mnse_jax.agents import registry as algorithms
+from mnse_jax.agents.ppo.agent import PPOState
+from mnse_jax.agents.ppo.losses import gae
 from mnse_jax.config import TrainConfig
+from mnse_jax.core import normalization
+from mnse_jax.core.types import Metrics, Transition
 from mnse_jax.envs import Env, spec
-from mnse_jax.losses.ppo import gae
 from mnse_jax.training.base import (
     LoopState,
     Trainer,
@@ -38,7 +40,6 @@ from mnse_jax.training.base import (
     track_episodes,
 )
 from mnse_jax.training.evaluate import make_evaluate
-from mnse_jax.types import Metrics, Transition
 
 OBS_CLIP = 10.0  # VecNormalize's clip_obs
 REWARD_CLIP = 10.0  # VecNormalize's clip_reward
@@ -63,11 +64,12 @@ class PPOTrainer(Trainer):
 
 def make_ppo_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env | None = None) -> PPOTrainer:
     """Build the environments, PPO's networks and the pure training functions for `config` (algo=ppo)."""
-    if algorithms.get(config.algo).trainer != "on_policy":
+    algorithm = algorithms.get(config.algo)
+    if algorithm.trainer != "on_policy":
         raise ValueError(f"algo={config.algo!r} is not allowed here; allowed: ppo")
     env, eval_env = make_envs(config, env=env, eval_env=eval_env)
     obs_size, act_size = spec(env)
-    agent, value_net = make_ppo_agent(config, obs_size, act_size)
+    agent, value_net = algorithm.make_agent(config, obs_size, act_size)
     n_envs, unroll = config.num_envs, config.ppo.unroll_length
     rollout_size = n_envs * unroll
     minibatch = rollout_size // config.ppo.minibatches

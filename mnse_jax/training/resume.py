@@ -15,9 +15,9 @@ import json
 from pathlib import Path
 from typing import Any
 
-from mnse_jax.cli import RESUMABLE
 from mnse_jax.config import ConfigError, TrainConfig, as_dict
-from mnse_jax.metrics import to_jsonable
+from mnse_jax.config.files import RESUMABLE
+from mnse_jax.host.metrics import to_jsonable
 
 IGNORED = RESUMABLE | {"run_dir"}  # run_dir: the directory may have moved; resume names where it is now
 
@@ -78,7 +78,7 @@ def check_same_run(config: TrainConfig, resume_dir: Path) -> None:
     if saved is None:
         return
     before, now = _flat(saved), _flat(run_record(config))
-    # A key only one side has was added or removed since the checkpoint: config_compat gives it its old meaning.
+    # A key only one side has was added or removed since the checkpoint was written: it is not a change of this run.
     changed = [k for k in sorted(set(before) & set(now)) if k not in IGNORED and before[k] != now[k]]
     if not changed:
         return

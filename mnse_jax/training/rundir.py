@@ -15,7 +15,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from mnse_jax.config import ConfigError
-from mnse_jax.metrics import read_metrics
+from mnse_jax.host.metrics import read_metrics
 from mnse_jax.training.failures import start_errors
 from mnse_jax.training.lock import LOCK_FILE, RunLock
 

@@ -14,7 +14,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from mnse_jax.checkpoint import Checkpointer
+from mnse_jax.host.checkpoint import Checkpointer
 from mnse_jax.train import main
 from mnse_jax.training.sharding import Layout
 

@@ -13,7 +13,7 @@ import jax
 import numpy as np
 
 from mnse_jax.config import ConfigError, TrainConfig
-from mnse_jax.metrics import read_metrics
+from mnse_jax.host.metrics import read_metrics
 from mnse_jax.training import make_trainer
 from mnse_jax.training.loop import run
 from mnse_jax.training.programs import compile_trainer, seed_keys

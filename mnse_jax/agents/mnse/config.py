@@ -1,0 +1,58 @@
+"""MNSE's configuration section (`mnse.*` keys): the action map and the inverse dynamics model."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from mnse_jax.config.checks import ConfigError, Section, allowed, field_help, widths
+
+
+@dataclass(frozen=True)
+class MNSEConfig(Section):
+    """MNSE's action map and inverse dynamics model (algo=mnse; docs/mnse.md)."""
+
+    name = "mnse"
+    mapping_bins: int = field_help(20, "N: linear pieces of the action map f_theta per action dimension")
+    inverse_bins: int = field_help(20, "M: bins of the inverse-dynamics multinomial per action dimension")
+    theta_lr: float = field_help(
+        3e-4, "learning rate of the action-map parameters theta (Adam); 0 freezes the identity"
+    )
+    inverse_lr: float = field_help(3e-4, "learning rate of the inverse dynamics model (Adam)")
+    inverse_hidden: tuple[int, ...] = field_help((256, 256), "hidden layer widths of the inverse dynamics model")
+    theta_estimator: str = field_help(
+        "model", "theta gradient: model (pathwise through a learned forward model), paper (Eq. 13) or score"
+    )
+    slope_floor: float = field_help(
+        0.1, "k_min of the action map's slopes (mean slope 1), in [0, 1); 0 = the paper's map"
+    )
+    theta_baseline: str = field_help("none", "variance reduction of the theta gradient: none or mean (batch baseline)")
+    gap_reward: bool = field_help(False, "Eq. 9 reading: add alpha * log p_inv(e|s,s') to the reward")
+    objective: str = field_help(
+        "paper",
+        "theta's objective: paper (the gap alone, Algorithm 1 line 9, on re-inverted e) or joint (Eq. 9: "
+        "Q(s, f_theta(e)) + alpha * gap, on the stored inner action; needs theta_estimator=model)",
+    )
+    entropy: str = field_help(
+        "inner",
+        "entropy bookkeeping of the SAC part: inner (Theorem 5.1: log pi_i(e|s), alpha's target on H(pi_i)) or "
+        "applied (Eq. 8: log pi(a|s) = log pi_i(e|s) - log|df/de|, alpha's target on H(pi))",
+    )
+
+    def validate(self) -> None:
+        allowed(self.key("theta_estimator"), self.theta_estimator, ("model", "paper", "score"))
+        allowed(self.key("objective"), self.objective, ("paper", "joint"))
+        allowed(self.key("entropy"), self.entropy, ("inner", "applied"))
+        if self.objective == "joint" and self.theta_estimator != "model":
+            raise ConfigError(
+                f"{self.key('theta_estimator')}={self.theta_estimator!r} does not fit "
+                f"{self.key('objective')}='joint'; allowed: model (the joint objective's gap is pathwise through "
+                "the forward model)"
+            )
+        if not 0.0 <= self.slope_floor < 1.0:
+            raise ConfigError(
+                f"{self.key('slope_floor')}={self.slope_floor!r} is out of range; allowed: 0 <= value < 1"
+            )
+        allowed(self.key("theta_baseline"), self.theta_baseline, ("none", "mean"))
+        self._positive("mapping_bins", "inverse_bins", "inverse_lr")
+        self._positive("theta_lr", zero_ok=True)  # 0 freezes the map at the identity (a control)
+        widths(self.key("inverse_hidden"), self.inverse_hidden)

@@ -1,0 +1,98 @@
+"""The algorithm registry: one line per algorithm, the only place that lists them.
+
+An algorithm is one folder `mnse_jax/agents/<name>/`: `agent.py` with `make_agent(config, obs_size, act_size)`
+(and, optionally, `step_metrics(extras, config, eap)`), `losses.py` where it has losses of its own, and
+`config.py` with its configuration section (a frozen `Section`, set with dotted keys `<name>.key=value`). Its
+registry line names the trainer that runs it, the sections it reads and the agent-state leaves a sweep may set.
+`TrainConfig` gets one field per section listed here, so adding an algorithm is its folder plus one line below.
+
+The registry imports only the sections (no jax): the configuration reads it, and the agent module is imported when
+a trainer builds the agent (`Algorithm.make_agent`).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import importlib
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from types import MappingProxyType, ModuleType
+from typing import Any, Literal
+
+from mnse_jax.agents.minred.config import MinRedConfig
+from mnse_jax.agents.mnse.config import MNSEConfig
+from mnse_jax.agents.noveld.config import NovelDConfig
+from mnse_jax.agents.ppo.config import PPOConfig
+from mnse_jax.agents.sac.config import SACConfig
+from mnse_jax.agents.td3.config import TD3Config
+from mnse_jax.config.checks import Section
+
+
+@dataclass(frozen=True)
+class Algorithm:
+    """What the generic training code needs to know about one algorithm."""
+
+    name: str
+    """The `algo=` value and the folder `mnse_jax/agents/<name>/`."""
+    trainer: Literal["off_policy", "on_policy"]
+    """Which trainer runs it: replay and updates per vector step, or rollouts and epochs."""
+    configs: tuple[type[Section], ...] = ()
+    """Configuration sections it reads (a key of any other section is an error with this algorithm)."""
+    sweeps: Mapping[str, str] = field(default_factory=dict)
+    """Dotted configuration key of a sweep's values -> the scalar leaf of the agent state each run sets.
+
+    `{"noveld.coefs": "bonus_coef"}`: with `noveld.coefs=[a, b]`, run i's agent gets `bonus_coef = coefs[i // seeds]`
+    (`TrainConfig.sweep_values`, `TrainConfig.run_sweep_values`); the key's field is a tuple of floats or None.
+    """
+
+    @property
+    def sections(self) -> tuple[str, ...]:
+        """The keys of the sections it reads (`("sac", "mnse")`)."""
+        return tuple(c.name for c in self.configs)
+
+    @property
+    def module(self) -> ModuleType:
+        """Its `agents/<name>/agent.py`, imported now."""
+        return importlib.import_module(f"mnse_jax.agents.{self.name}.agent")
+
+    @property
+    def make_agent(self) -> Callable[..., Any]:
+        """Its agent factory `(config, obs_size, act_size) -> Agent` (PPO: its own agent type)."""
+        return self.module.make_agent
+
+    @property
+    def step_metrics(self) -> Callable[..., Any] | None:
+        """Its per-step diagnostics `(extras, config, eap) -> metrics` from the action extras, or None."""
+        return getattr(self.module, "step_metrics", None)
+
+
+ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType(
+    {
+        a.name: a
+        for a in (
+            Algorithm("sac", "off_policy", (SACConfig,)),
+            Algorithm("mnse", "off_policy", (SACConfig, MNSEConfig)),
+            Algorithm("td3", "off_policy", (TD3Config,)),
+            Algorithm("noveld", "off_policy", (SACConfig, NovelDConfig), sweeps={"noveld.coefs": "bonus_coef"}),
+            Algorithm("minred", "off_policy", (SACConfig, MinRedConfig), sweeps={"minred.coefs": "bonus_coef"}),
+            Algorithm("ppo", "on_policy", (PPOConfig,)),
+        )
+    }
+)
+ALGO_NAMES: tuple[str, ...] = tuple(ALGORITHMS)
+
+SECTIONS: Mapping[str, type[Section]] = MappingProxyType({c.name: c for a in ALGORITHMS.values() for c in a.configs})
+"""Section key -> its dataclass, in registry order (the order of `--help`, of `TrainConfig`'s fields and of
+config.yaml)."""
+
+
+def get(name: str) -> Algorithm:
+    """The registry entry of `name`; a one-line `ValueError` naming the allowed names otherwise."""
+    if name not in ALGORITHMS:
+        raise ValueError(f"algo={name!r} is not allowed; allowed: {', '.join(ALGORITHMS)}")
+    return ALGORITHMS[name]
+
+
+def section_fields(name: str) -> dict[str, Any]:
+    """The dataclass fields of section `name`, by field name."""
+    return {f.name: f for f in dataclasses.fields(SECTIONS[name])}  # type: ignore[arg-type]

@@ -1,0 +1,88 @@
+"""What every configuration value is checked with: the one-line `ConfigError`, generic number and range checks, and
+the `Section` base class of the per-algorithm sections (each lives beside its agent: `agents/<algo>/config.py`).
+"""
+
+import dataclasses
+import math
+from dataclasses import field
+from typing import Any
+
+INT32_MAX = 2**31 - 1  # the compiled programs count and index in int32
+FLOAT32_MAX = 3.4028234663852886e38  # the programs compute in float32: a larger number is inf there
+
+
+class ConfigError(ValueError):
+    """A configuration value outside what is allowed; the message is one line naming the value."""
+
+
+def field_help(default: Any, help: str) -> Any:
+    """A dataclass field with its `--help` text."""
+    return field(default=default, metadata={"help": help})
+
+
+def allowed(name: str, value: Any, options: tuple[str, ...]) -> None:
+    """ConfigError unless `value` is one of `options`."""
+    if value not in options:
+        raise ConfigError(f"{name}={value!r} is not allowed; allowed: {', '.join(options)}")
+
+
+def positive(name: str, value: float, *, zero_ok: bool = False) -> None:
+    """ConfigError unless `value` > 0 (>= 0 with `zero_ok`)."""
+    if value < 0 or (value == 0 and not zero_ok):
+        bound = ">= 0" if zero_ok else "> 0"
+        raise ConfigError(f"{name}={value!r} is out of range; allowed: {bound}")
+
+
+def _float32(v: float) -> bool:
+    try:
+        return math.isfinite(v) and abs(float(v)) <= FLOAT32_MAX
+    except OverflowError:  # an integer beyond float64's range
+        return False
+
+
+def check_numbers(obj: Any, prefix: str = "", bounds: dict[str, int] | None = None) -> None:
+    """ConfigError for the first number field of the dataclass `obj` that is not finite or is out of range.
+
+    Generic over the declared types (every float, int and list-of-numbers field, present or added later): a float
+    must be finite and within float32's range, an integer within int32's (`bounds` gives other limits by name).
+    Run before any other check, so that no later check or computation meets a NaN or an overflowing integer.
+    """
+    for f in dataclasses.fields(obj):
+        value, kind = getattr(obj, f.name), str(f.type)
+        values = value if isinstance(value, tuple | list) else (value,)
+        numbers = [v for v in values if isinstance(v, int | float) and not isinstance(v, bool)]
+        key, shown = f"{prefix}{f.name}", list(value) if isinstance(value, tuple) else value
+        if "float" in kind and not all(_float32(v) for v in numbers):
+            raise ConfigError(f"{key}={shown!r} is not a finite float32 number; allowed: finite, |x| <= 3.4e38")
+        limit = (bounds or {}).get(f.name, INT32_MAX)
+        if "int" in kind and "float" not in kind and any(not -limit - 1 <= v <= limit for v in numbers):
+            raise ConfigError(f"{key}={shown!r} is out of range; allowed: an integer <= {limit}")
+
+
+def widths(name: str, value: tuple[int, ...]) -> None:
+    """ConfigError unless `value` is a non-empty list of positive layer widths."""
+    if not value or any(int(h) <= 0 for h in value):
+        raise ConfigError(f"{name}={list(value)!r} is invalid; allowed: a non-empty list of positive widths")
+
+
+class Section:
+    """Base of the sections: `name` is the section's key in `TrainConfig` and in dotted keys."""
+
+    name = ""
+
+    def __post_init__(self) -> None:
+        check_numbers(self, f"{self.name}.")  # every number field, before the section's own checks
+        self.validate()
+
+    def validate(self) -> None:
+        """Raise ConfigError (one line) for the first field outside what is allowed."""
+
+    def fit(self, config: Any) -> None:
+        """Raise ConfigError where this section does not fit the top-level keys of `config` (a TrainConfig)."""
+
+    def key(self, field_name: str) -> str:
+        return f"{self.name}.{field_name}"
+
+    def _positive(self, *names: str, zero_ok: bool = False) -> None:
+        for n in names:
+            positive(self.key(n), getattr(self, n), zero_ok=zero_ok)

@@ -1,0 +1,100 @@
+"""A run directory's `config.yaml`: written by the host loop (`save_config`), read back on resume and by `play`.
+
+The file holds the top-level keys and the sections that the run's algorithm reads. Reading it goes through the same
+path as every other configuration: OmegaConf type-checks the YAML against `TrainConfig`'s declared types, and
+`build` validates the values.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+from typing import Any
+
+import yaml
+from omegaconf import DictConfig, OmegaConf
+from omegaconf.errors import OmegaConfBaseException
+
+from mnse_jax.agents import registry as algorithms
+from mnse_jax.agents.registry import SECTIONS, section_fields
+from mnse_jax.config.checks import ConfigError
+from mnse_jax.config.train_config import TOP_FIELDS, TrainConfig, as_dict, build
+
+CONFIG_FILE = "config.yaml"  # a run directory's saved configuration (written by the host loop)
+# What `run` takes on resume: the run's length and keys that do not change what the run computes (docs/failures.md).
+RESUMABLE = frozenset(
+    {"resume", "total_steps", "eval_every", "checkpoint_every", "progress", "compile_cache", "parallel_compile"}
+    | {"devices", "distributed", "connect_timeout_s", "stall_timeout_s"}
+)
+
+
+def schema() -> DictConfig:
+    """`TrainConfig`'s defaults as a writable, typed OmegaConf node (what parses YAML and `key=value` text)."""
+    cfg = OmegaConf.structured(TrainConfig)
+    OmegaConf.set_readonly(cfg, False)
+    return cfg
+
+
+def merge(cfg: DictConfig, values: Any, what: str) -> DictConfig:
+    """`cfg` with `values` merged and type-checked; a one-line ConfigError prefixed with `what` otherwise."""
+    try:
+        return OmegaConf.merge(cfg, values)  # type: ignore[return-value]
+    except OmegaConfBaseException as err:
+        raise ConfigError(f"{what}: {str(err).splitlines()[0]}") from err
+
+
+def python_value(field: dataclasses.Field, value: Any) -> Any:
+    """An OmegaConf value as the field declares it: a list as a tuple (the dataclasses' sequences are tuples)."""
+    if isinstance(value, list) and str(field.type).startswith("tuple"):
+        return tuple(value)
+    return value
+
+
+def values_of(cfg: DictConfig) -> dict[str, Any]:
+    """A typed node as `as_dict`-shaped plain values, ready for `build`."""
+    raw = OmegaConf.to_container(cfg)
+    assert isinstance(raw, dict)
+    out: dict[str, Any] = {k: python_value(TOP_FIELDS[k], v) for k, v in raw.items() if k in TOP_FIELDS}
+    for name in SECTIONS:
+        fields = section_fields(name)
+        out[name] = {k: python_value(fields[k], v) for k, v in raw[name].items()}
+    return out
+
+
+def saved_values(run_dir: str | Path) -> dict[str, Any]:
+    """A run directory's `config.yaml` as a mapping, not yet type-checked or validated."""
+    path = Path(run_dir) / CONFIG_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"resume={str(run_dir)!r} has no {CONFIG_FILE}; allowed: a run directory")
+    try:
+        saved = OmegaConf.to_container(OmegaConf.load(path))
+    except (yaml.YAMLError, UnicodeDecodeError, OSError, OmegaConfBaseException) as err:
+        first = (str(err).strip().splitlines() or [type(err).__name__])[0][:160]
+        raise ConfigError(
+            f"resume={str(run_dir)!r}: its {CONFIG_FILE} does not read as YAML ({first}); allowed: the file as the "
+            "run wrote it (the checkpoints are unchanged), or a new run_dir"
+        ) from None
+    if not isinstance(saved, dict):
+        raise ConfigError(f"resume={str(run_dir)!r}: its {CONFIG_FILE} is not a mapping of keys to values")
+    return saved
+
+
+def load_saved_config(run_dir: str | Path) -> TrainConfig:
+    """The validated configuration of a run directory (its `config.yaml`)."""
+    cfg = merge(schema(), saved_values(run_dir), f"resume={str(run_dir)!r}")
+    try:
+        return build(values_of(cfg))
+    except ConfigError as err:
+        raise ConfigError(f"resume={str(run_dir)!r}: its {CONFIG_FILE} does not validate: {err}") from None
+
+
+def config_from_yaml(text: str, what: str) -> TrainConfig:
+    """A validated `TrainConfig` from YAML text as `save_config` writes it (`what` prefixes a type error)."""
+    return build(values_of(merge(schema(), OmegaConf.create(text), what)))
+
+
+def save_config(config: TrainConfig, path: str | Path) -> None:
+    """Write `config` as YAML: the top-level keys, then only the sections that its algorithm reads."""
+    used = algorithms.get(config.algo).sections
+    values = {k: v for k, v in as_dict(config).items() if k not in SECTIONS or k in used}
+    OmegaConf.save(OmegaConf.create(values), Path(path))

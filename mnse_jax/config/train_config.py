@@ -1,0 +1,298 @@
+"""Typed, frozen training configuration, the derived schedule and the one way to override it (`apply_overrides`).
+
+Shared keys are flat fields of `TrainConfig`; each algorithm's own settings are a frozen section beside its agent
+(`agents/<algo>/config.py`: `config.mnse.theta_lr`), read only by the algorithms whose registry line lists it (any
+other section must keep its defaults). `metadata["help"]` of every field is what `--help` prints; fields left `None`
+are derived (see the properties). Overrides (`TrainConfig.from_preset(name, **overrides)`, `config.replace(**changes)`)
+take top-level keys, dotted keys (`**{"mnse.theta_lr": 1e-3}`), or a section as a dict (merged onto the current
+values) or as a dataclass (replaces it).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+from mnse_jax.agents import registry as algorithms
+from mnse_jax.agents.registry import SECTIONS, section_fields
+from mnse_jax.config.checks import ConfigError
+from mnse_jax.config.presets import PRESETS, preset_values
+from mnse_jax.config.validate import follow_env, validate
+
+__all__ = ["TrainConfig", "apply_overrides", "as_dict", "build", "field_of"]
+
+
+def _f(default: Any, help: str) -> Any:
+    return field(default=default, metadata={"help": help})
+
+
+def _with_sections(cls: type) -> type:
+    """Add one field per registered section (`config.mnse`, `config.ppo`, ...) after the top-level fields, so that an
+    algorithm's section needs no edit here (`mnse_jax.agents.registry`)."""
+    for name, section in SECTIONS.items():
+        cls.__annotations__[name] = section
+        about = {"help": (section.__doc__ or "").strip(), "section": True}
+        setattr(cls, name, field(default_factory=section, metadata=about))
+    return cls
+
+
+@dataclass(frozen=True)
+@_with_sections
+class TrainConfig:
+    """Everything a training run depends on; `TrainConfig.from_preset(name, **overrides)` builds one."""
+
+    # --- environment
+    env: str = _f("pointmass", "environment (the Meta-World tasks need the metaworld extra)")
+    actuator: str = _f("default", "actuator nonlinearity: default (paper table 2), none, saturation, deadzone")
+    eap: float = _f(1.0, "effective action proportion of the actuator, in (0, 1]; 1 = no nonlinearity")
+    eaps: tuple[float, ...] | None = _f(
+        None,
+        "sweep: one run per (EAP, seed) pair, all vmapped in one program, EAP-major (run i: eaps[i // seeds], "
+        "seed + i % seeds); the EAP is then a traced value of the env state; null = eap for every seed. One sweep "
+        "key at a time (not with noveld.coefs / minred.coefs)",
+    )
+    backend: str = _f("mjx", "Brax physics backend for the MuJoCo environments")
+    episode_length: int | None = _f(None, "time limit in env steps (a truncation); null = the env's (1000 or 500)")
+    solver_iterations: int | None = _f(None, "MuJoCo solver iterations; null keeps Brax's per-env setting")
+    ls_iterations: int | None = _f(None, "MuJoCo line-search iterations; null keeps Brax's per-env setting")
+    ctrl_cost_on: str = _f("y", "where the control cost is charged: y (actuator output) or u (the action before it)")
+    oracle_map: bool = _f(False, "a fixed map of the action range onto the actuator's effective one (a ceiling)")
+    # --- run
+    algo: str = _f("mnse", "algorithm")
+    preset: str = _f("fast", "hyper-parameter preset applied before the other keys: " + ", ".join(PRESETS))
+    seed: int = _f(0, "random seed of the first run; run i of `seeds` uses seed + i")
+    seeds: int = _f(1, "independent seeds trained together in one program (vmapped)")
+    num_envs: int = _f(128, "environments stepped in parallel per seed")
+    total_steps: int = _f(1_000_000, "environment steps per seed (rounded up to whole logging chunks)")
+    run_dir: str | None = _f(None, "output directory; null = runs/<env>-<algo>-eap<eap>-<time>")
+    resume: str | None = _f(None, "run directory to continue from its latest checkpoint")
+    log_every: int = _f(10_000, "environment steps per compiled chunk: metrics are written after each")
+    eval_every: int = _f(50_000, "environment steps between deterministic evaluations (multiple of log_every)")
+    eval_episodes: int = _f(16, "episodes per evaluation, run in parallel")
+    checkpoint_every: int = _f(100_000, "environment steps between checkpoints (also at the end and on Ctrl-C)")
+    progress: bool = _f(True, "show a progress bar with env steps/s and ETA")
+    logger: str = _f("jsonl", "jsonl (metrics.jsonl only) or tensorboard (also event files in RUN_DIR/tensorboard)")
+    compile_cache: str | None = _f(
+        "~/.cache/mnse_jax/xla",
+        "persistent XLA compilation cache directory (a repeated configuration skips XLA compilation); null = off",
+    )
+    parallel_compile: bool | None = _f(
+        None,
+        "XLA-compile the run's four programs concurrently in threads before the run starts (ant on a 16-core GPU "
+        "host: 73 s -> 37 s to compile); null = on unless the backend is CPU, where XLA already uses the cores",
+    )
+    devices: int | None = _f(
+        None, "devices the runs are sharded over: the first N local ones per process; null = all (docs/sharding.md)"
+    )
+    distributed: str = _f("off", "auto: join the cluster the environment describes (jax.distributed); off: one process")
+    connect_timeout_s: float = _f(300.0, "seconds distributed=auto waits for every process to join (then exit 2)")
+    stall_timeout_s: float | None = _f(1800.0, "seconds a chunk or evaluation may take (watchdog, exit 5); null = off")
+    # --- learning (shared by the algorithms)
+    batch_size: int = _f(256, "minibatch size of every gradient update")
+    buffer_size: int = _f(1_000_000, "replay capacity per seed (capped at total_steps)")
+    learning_starts: int = _f(10_000, "environment steps of uniform random actions before updates begin")
+    updates_per_step: float = _f(0.25, "gradient updates per environment step (x num_envs per vector step)")
+    update_unroll: int = _f(1, "updates per iteration of the compiled update loop (lax.scan unroll; same results)")
+    gamma: float = _f(0.99, "discount factor")
+    tau: float = _f(0.005, "Polyak coefficient of the target critics")
+    actor_lr: float = _f(3e-4, "actor learning rate (Adam)")
+    critic_lr: float = _f(3e-4, "critic learning rate (Adam)")
+    hidden: tuple[int, ...] = _f((256, 256), "hidden layer widths of actor and critics")
+    activation: str = _f("relu", "hidden activation: relu, tanh, silu, elu")
+    critic_layer_norm: bool = _f(False, "LayerNorm before each hidden activation of the critics (SAC family, TD3)")
+    normalize_obs: bool = _f(True, "normalize observations with running mean and variance")
+    reward_scale: float = _f(1.0, "multiplier on rewards in the critic target")
+    # --- diagnostics
+    nse_states: int = _f(8, "start states of the next-state entropy estimate (fixed for the whole run)")
+    nse_samples: int = _f(256, "policy samples per start state for the kNN next-state entropy estimate")
+
+    def __post_init__(self) -> None:
+        validate(self)  # mnse_jax/config/validate.py
+
+    @classmethod
+    def from_preset(cls, name: str = "fast", **overrides: Any) -> TrainConfig:
+        """The preset's values (its sections the algorithm reads), then `overrides` on top (see the module doc)."""
+        if name not in PRESETS:
+            raise ConfigError(f"preset={name!r} is not allowed; allowed: {', '.join(PRESETS)}")
+        algo = overrides.get("algo", PRESETS[name].get("algo", TOP_FIELDS["algo"].default))
+        values = apply_overrides({}, {**preset_values(name, algo), "preset": name})
+        return build(apply_overrides(values, overrides))
+
+    def replace(self, **changes: Any) -> TrainConfig:
+        """A copy with `changes` (top-level keys, sections as dicts or dataclasses, dotted keys), validated; the
+        env's own time limit follows a new `env` (`episode_length` unless set away from the old env's)."""
+        return build(apply_overrides(follow_env(as_dict(self), changes), changes))
+
+    @property
+    def _sweep(self) -> tuple[str, tuple[float, ...]] | None:
+        if self.eaps is not None:  # the trainer's own sweep: leaf "eap" is the env states' info["eap"]
+            return "eap", tuple(float(v) for v in self.eaps)
+        for key, leaf in algorithms.get(self.algo).sweeps.items():
+            section, _, name = key.partition(".")
+            values = getattr(getattr(self, section), name)
+            if values is not None:
+                return leaf, tuple(float(v) for v in values)
+        return None
+
+    @property
+    def sweep_leaf(self) -> str | None:
+        """The leaf that each run of a sweep sets: "eap" (`eaps`), or an agent-state leaf (`Algorithm.sweeps`)."""
+        return self._sweep[0] if self._sweep else None
+
+    @property
+    def sweep_values(self) -> tuple[float, ...] | None:
+        """The values of the algorithm's sweep that is set (e.g. `noveld.coefs`); None outside a sweep."""
+        return self._sweep[1] if self._sweep else None
+
+    @property
+    def num_runs(self) -> int:
+        """Runs vmapped in one program: `seeds`, times the number of sweep values."""
+        return self.seeds * len(self.sweep_values or (None,))
+
+    @property
+    def run_seeds(self) -> tuple[int, ...]:
+        """The seed of each run (value-major in a sweep: the seeds repeat per sweep value)."""
+        return tuple(self.seed + i % self.seeds for i in range(self.num_runs))
+
+    @property
+    def run_sweep_values(self) -> tuple[float, ...] | None:
+        """The sweep value of each run (value-major); None outside a sweep."""
+        values = self.sweep_values
+        return None if values is None else tuple(v for v in values for _ in range(self.seeds))
+
+    @property
+    def run_labels(self) -> dict[str, Any]:
+        """What tells the runs apart, for every metrics row: `run_seed`, `run_eap` and, in a sweep of an agent leaf,
+        `run_<leaf>` (e.g. `run_bonus_coef`); a number for one run, a list (one entry per run) for several."""
+        values = self.run_sweep_values
+        labels: dict[str, Any] = {
+            "run_seed": list(self.run_seeds),
+            "run_eap": list(values) if self.sweep_leaf == "eap" else [self.eap] * self.num_runs,
+        }
+        if values is not None and self.sweep_leaf != "eap":
+            labels[f"run_{self.sweep_leaf}"] = list(values)
+        return {k: v[0] if self.num_runs == 1 else v for k, v in labels.items()}
+
+    # --- derived schedule (per seed)
+    @property
+    def on_policy(self) -> bool:
+        return algorithms.get(self.algo).trainer == "on_policy"
+
+    @property
+    def updates_per_vector_step(self) -> int:
+        return round(self.num_envs * self.updates_per_step)
+
+    @property
+    def steps_per_chunk(self) -> int:
+        """Vector steps in one compiled training chunk (whole rollouts for an on-policy algorithm)."""
+        if self.on_policy:
+            rollout = self.ppo.unroll_length
+            return rollout * max(1, math.ceil(self.log_every / (self.num_envs * rollout)))
+        return max(1, math.ceil(self.log_every / self.num_envs))
+
+    @property
+    def prefill_steps(self) -> int:
+        """Vector steps of random actions before learning starts (none on-policy)."""
+        return 0 if self.on_policy else math.ceil(self.learning_starts / self.num_envs)
+
+    @property
+    def num_chunks(self) -> int:
+        """Training chunks after the prefill (at least one)."""
+        remaining = math.ceil(self.total_steps / self.num_envs) - self.prefill_steps
+        return max(1, math.ceil(remaining / self.steps_per_chunk))
+
+    @property
+    def chunk_env_steps(self) -> int:
+        return self.steps_per_chunk * self.num_envs
+
+    def env_steps_after(self, chunks: int) -> int:
+        """Environment steps per seed once the prefill and `chunks` training chunks have run."""
+        return (self.prefill_steps + chunks * self.steps_per_chunk) * self.num_envs
+
+    @property
+    def total_env_steps(self) -> int:
+        """Environment steps actually run per seed (total_steps rounded up to whole chunks)."""
+        return self.env_steps_after(self.num_chunks)
+
+    @property
+    def chunks_per_eval(self) -> int:
+        return max(1, round(self.eval_every / self.chunk_env_steps))
+
+    @property
+    def chunks_per_checkpoint(self) -> int:
+        return max(1, round(self.checkpoint_every / self.chunk_env_steps))
+
+    @property
+    def buffer_capacity(self) -> int:
+        return min(self.buffer_size, self.total_env_steps)
+
+
+TOP_FIELDS: dict[str, dataclasses.Field] = {
+    f.name: f for f in dataclasses.fields(TrainConfig) if f.name not in SECTIONS
+}
+"""The top-level fields, by name (the sections' fields: `section_fields`)."""
+
+
+def as_dict(config: TrainConfig) -> dict[str, Any]:
+    """Top-level values, and each section as a dict of its fields."""
+    out = {name: getattr(config, name) for name in TOP_FIELDS}
+    for name in SECTIONS:
+        section = getattr(config, name)
+        out[name] = {f: getattr(section, f) for f in section_fields(name)}
+    return out
+
+
+def _did_you_mean(key: str) -> str:
+    """` (did you mean mnse.theta_lr?)` for a key that is a section's field or close to a key; else ``."""
+    dotted = [f"{s}.{f}" for s in SECTIONS for f in section_fields(s)]
+    same_leaf = [k for k in dotted if k.partition(".")[2] == key]
+    close = same_leaf or difflib.get_close_matches(key, [*TOP_FIELDS, *dotted], n=2, cutoff=0.75)
+    return f" (did you mean {' or '.join(close)}?)" if close else ""
+
+
+def field_of(key: str) -> dataclasses.Field:
+    """The field of a top-level or dotted key (`mnse.theta_lr`); a one-line ConfigError for any other key."""
+    section, dot, name = key.partition(".")
+    if dot and section in SECTIONS:
+        fields = section_fields(section)
+        if name not in fields:
+            raise ConfigError(f"unknown key {key}; keys of {section}: {', '.join(fields)}")
+        return fields[name]
+    if key in TOP_FIELDS:
+        return TOP_FIELDS[key]
+    raise ConfigError(
+        f"unknown key {key!r}{_did_you_mean(key)}; allowed: {', '.join(TOP_FIELDS)}, or a dotted key of a section "
+        f"({', '.join(SECTIONS)}; see --help)"
+    )
+
+
+def apply_overrides(values: dict[str, Any], overrides: dict[str, Any]) -> dict[str, Any]:
+    """`values` (as `as_dict` gives) with `overrides`: top-level keys, sections as dicts or dataclasses, dotted keys."""
+    out = {k: dict(v) if k in SECTIONS else v for k, v in values.items()}
+    for key, value in overrides.items():
+        section, dot, name = key.partition(".")
+        if key in SECTIONS and isinstance(value, SECTIONS[key]):
+            out[key] = {f: getattr(value, f) for f in section_fields(key)}
+        elif key in SECTIONS and isinstance(value, dict):
+            for name in value:
+                field_of(f"{key}.{name}")
+            out[key] = {**out.get(key, {}), **value}
+        elif key in SECTIONS:
+            kind = SECTIONS[key].__name__
+            raise ConfigError(f"{key}={value!r} is invalid; allowed: a dict of {key} keys or a {kind}")
+        elif dot:
+            field_of(key)  # one line for an unknown key
+            out.setdefault(section, {})[name] = value
+        else:
+            field_of(key)
+            out[key] = value
+    return out
+
+
+def build(values: dict[str, Any]) -> TrainConfig:
+    """A validated TrainConfig from `as_dict`-shaped values (missing keys keep their defaults)."""
+    sections = {k: SECTIONS[k](**v) for k, v in values.items() if k in SECTIONS}
+    return TrainConfig(**{k: v for k, v in values.items() if k not in SECTIONS}, **sections)

@@ -1,0 +1,153 @@
+"""Validation of a `TrainConfig`'s top-level keys and of how its sections fit the algorithm (`validate`).
+
+`TrainConfig.__post_init__` calls `validate(self)`; this module sits below `train_config` (it never imports it), so
+its functions take the configuration as `Any`.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from mnse_jax.agents import registry as algorithms
+from mnse_jax.agents.registry import ALGO_NAMES, SECTIONS, section_fields
+from mnse_jax.config.checks import ConfigError, allowed, check_numbers, positive, widths
+from mnse_jax.config.presets import PRESETS, preset_algos
+
+MAX_STEPS = 2**31 - 2**20  # env_steps and updates are int32 counters of the compiled program
+SEED_MAX = 2**32 - 1  # jax.random.PRNGKey keeps 32 bits of a seed (without x64): a larger one aliases a smaller
+BACKENDS = ("mjx", "generalized", "positional", "spring")
+ACTIVATIONS = ("relu", "tanh", "silu", "elu")
+LOGGERS = ("jsonl", "tensorboard")
+
+
+def unused_section_error(key: str, algo: str) -> ConfigError:
+    """The one-line error for a key of a section that `algo` does not read."""
+    sections = algorithms.get(algo).sections
+    return ConfigError(
+        f"{key} is a {key.partition('.')[0]} setting; algo={algo} does not use it "
+        f"(sections of {algo}: {', '.join(sections) or 'none'})"
+    )
+
+
+def _check_eaps(c: Any) -> None:
+    """`eaps`: a non-empty list of values in (0, 1], and the only sweep key that is set."""
+    if not c.eaps or any(isinstance(v, bool) or not 0.0 < float(v) <= 1.0 for v in c.eaps):
+        raise ConfigError(f"eaps={list(c.eaps)!r} is invalid; allowed: a non-empty list of numbers in (0, 1]")
+    for key in algorithms.get(c.algo).sweeps:
+        section, _, name = key.partition(".")
+        if getattr(getattr(c, section), name) is not None:
+            raise ConfigError(f"eaps and {key} are both set; allowed: one sweep key at a time")
+
+
+def _check_timeouts(c: Any) -> None:
+    """`connect_timeout_s` and `stall_timeout_s` (null allowed): finite numbers of seconds > 0."""
+    for name, allow_null in (("connect_timeout_s", False), ("stall_timeout_s", True)):
+        value = getattr(c, name)
+        if value is None and allow_null:
+            continue
+        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
+            null = "null (off) or " if allow_null else ""
+            raise ConfigError(f"{name}={value!r} is invalid; allowed: {null}a finite number of seconds > 0")
+
+
+def follow_env(values: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
+    """``values`` (a config as a dict) with ``episode_length`` reset to None (the env's) where ``changes`` picks
+    another env and leaves ``episode_length`` alone, if it was the old env's own time limit."""
+    from mnse_jax.envs import registry
+
+    env = changes.get("env")
+    if env is None or env == values["env"] or "episode_length" in changes:
+        return values
+    if values["episode_length"] == registry.get(values["env"]).episode_length:
+        return {**values, "episode_length": None}
+    return values
+
+
+def validate(c: Any) -> None:
+    """Raise ConfigError (one line) for the first value outside what is allowed; ``episode_length=None`` becomes the
+    env's time limit."""
+    from mnse_jax.envs import ACTUATORS, ENV_NAMES, resolve_actuator  # late import: envs imports brax
+
+    if isinstance(c.total_steps, int) and c.total_steps > MAX_STEPS:
+        raise ConfigError(f"total_steps={c.total_steps} is out of range; allowed: <= {MAX_STEPS} per seed")
+    check_numbers(c, bounds={"seed": SEED_MAX})  # NaN, inf, overflowing integers: before anything computes
+    if isinstance(c.seed, int) and isinstance(c.seeds, int) and c.seed + c.seeds - 1 > SEED_MAX:
+        raise ConfigError(
+            f"seed={c.seed} with seeds={c.seeds} is out of range; allowed: seed + seeds - 1 <= {SEED_MAX}"
+        )
+    allowed("env", c.env, ENV_NAMES)
+    allowed("actuator", c.actuator, ("default", *ACTUATORS))
+    allowed("algo", c.algo, ALGO_NAMES)
+    allowed("backend", c.backend, BACKENDS)
+    allowed("activation", c.activation, ACTIVATIONS)
+    allowed("logger", c.logger, LOGGERS)
+    allowed("ctrl_cost_on", c.ctrl_cost_on, ("y", "u"))
+    if c.oracle_map and resolve_actuator(c.env, c.actuator) == "none":
+        raise ConfigError("oracle_map=True needs an actuator nonlinearity; allowed: actuator=saturation or deadzone")
+    allowed("preset", c.preset, tuple(PRESETS))
+    allowed("distributed", c.distributed, ("auto", "off"))
+    _check_timeouts(c)
+    if c.devices is not None and (isinstance(c.devices, bool) or not isinstance(c.devices, int) or c.devices < 1):
+        raise ConfigError(f"devices={c.devices!r} is invalid; allowed: null (all local devices) or an integer >= 1")
+    if not 0.0 < c.eap <= 1.0:
+        raise ConfigError(f"eap={c.eap!r} is out of range; allowed: 0 < eap <= 1")
+    if c.eaps is not None:
+        _check_eaps(c)
+    from mnse_jax.envs import registry
+
+    if c.episode_length is None:  # the env's own time limit, written into the config (and config.yaml)
+        object.__setattr__(c, "episode_length", registry.get(c.env).episode_length)
+    if c.env in registry.METAWORLD_ENVS:
+        from mnse_jax.envs.metaworld import require_warp
+
+        try:
+            require_warp(c.env)
+        except ValueError as e:
+            raise ConfigError(str(e)) from None
+    for name in ("episode_length", "seeds", "num_envs", "total_steps", "log_every", "eval_every", "eval_episodes"):
+        positive(name, getattr(c, name))
+    for name in ("checkpoint_every", "batch_size", "buffer_size", "update_unroll"):
+        positive(name, getattr(c, name))
+    for name in ("learning_starts", "seed"):
+        positive(name, getattr(c, name), zero_ok=True)
+    if c.compile_cache is not None and not c.compile_cache.strip():
+        raise ConfigError(f"compile_cache={c.compile_cache!r} is invalid; allowed: a directory path or null")
+    for name in ("solver_iterations", "ls_iterations"):
+        if getattr(c, name) is not None:
+            positive(name, getattr(c, name))
+    for name in ("actor_lr", "critic_lr", "updates_per_step", "reward_scale"):
+        positive(name, getattr(c, name))
+    if not 0.0 <= c.gamma <= 1.0:
+        raise ConfigError(f"gamma={c.gamma!r} is out of range; allowed: 0 <= gamma <= 1")
+    if not 0.0 < c.tau <= 1.0:
+        raise ConfigError(f"tau={c.tau!r} is out of range; allowed: 0 < tau <= 1")
+    widths("hidden", c.hidden)
+    if c.nse_samples < 4:
+        raise ConfigError(f"nse_samples={c.nse_samples!r} is out of range; allowed: >= 4 (kNN with k=3)")
+    fits = preset_algos(c.preset)
+    if c.algo not in fits:
+        raise ConfigError(f"preset={c.preset!r} does not fit algo={c.algo!r}; allowed with it: {', '.join(fits)}")
+    used = algorithms.get(c.algo).sections
+    for name, cls in SECTIONS.items():
+        section = getattr(c, name)
+        if name in used:
+            section.fit(c)
+            continue
+        default = cls()
+        changed = next((f for f in section_fields(name) if getattr(section, f) != getattr(default, f)), None)
+        if changed is not None:
+            raise unused_section_error(f"{name}.{changed}", c.algo)
+    if c.on_policy:
+        return
+    ups = c.num_envs * c.updates_per_step
+    if abs(ups - round(ups)) > 1e-9 or round(ups) < 1:
+        raise ConfigError(
+            f"updates_per_step={c.updates_per_step!r} with num_envs={c.num_envs} gives {ups:g} updates per "
+            "vector step; allowed: num_envs * updates_per_step a positive integer"
+        )
+    if c.learning_starts >= c.total_steps:
+        raise ConfigError(
+            f"learning_starts={c.learning_starts} leaves no training within total_steps={c.total_steps}; "
+            "allowed: learning_starts < total_steps"
+        )

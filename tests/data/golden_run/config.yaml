@@ -1,0 +1,66 @@
+env: pointmass
+actuator: default
+eap: 1.0
+eaps: null
+backend: mjx
+episode_length: 100
+solver_iterations: null
+ls_iterations: null
+ctrl_cost_on: 'y'
+oracle_map: false
+algo: mnse
+preset: smoke
+seed: 0
+seeds: 1
+num_envs: 16
+total_steps: 3000
+run_dir: null
+resume: null
+log_every: 1000
+eval_every: 1000
+eval_episodes: 16
+checkpoint_every: 1000
+progress: false
+logger: jsonl
+compile_cache: null
+parallel_compile: null
+devices: null
+distributed: 'off'
+connect_timeout_s: 300.0
+stall_timeout_s: 1800.0
+batch_size: 128
+buffer_size: 3000
+learning_starts: 1000
+updates_per_step: 0.5
+update_unroll: 1
+gamma: 0.99
+tau: 0.005
+actor_lr: 0.001
+critic_lr: 0.001
+hidden:
+- 64
+- 64
+activation: relu
+critic_layer_norm: false
+normalize_obs: true
+reward_scale: 1.0
+nse_states: 8
+nse_samples: 256
+sac:
+  alpha_lr: 0.001
+  init_alpha: 1.0
+  target_entropy: null
+mnse:
+  mapping_bins: 20
+  inverse_bins: 20
+  theta_lr: 0.001
+  inverse_lr: 0.0003
+  inverse_hidden:
+  - 64
+  - 64
+  theta_estimator: paper
+  slope_floor: 0.0
+  theta_baseline: none
+  gap_reward: false
+  objective: paper
+  entropy: inner
