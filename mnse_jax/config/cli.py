@@ -13,7 +13,7 @@ import dataclasses
 import textwrap
 from typing import Any
 
-from omegaconf import DictConfig, ListConfig, OmegaConf
+from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from mnse_jax.agents import registry as algorithms
@@ -134,7 +134,7 @@ def _typed(cfg: DictConfig, key: str, value: str) -> Any:
         parsed = OmegaConf.select(_assign(cfg, key, value), key)
     except OmegaConfBaseException as err:
         raise ConfigError(f"{key}={value!r} is not a valid {_expected(key)}") from err
-    if isinstance(parsed, ListConfig):
+    if OmegaConf.is_config(parsed):  # a list (or tuple) node
         parsed = OmegaConf.to_container(parsed)
     return python_value(field_of(key), parsed)
 

@@ -29,19 +29,13 @@ Norm = Callable[[normalization.RunningStats, jax.Array], jax.Array]
 
 
 @struct.dataclass
-class HasAgent:
-    """The first field of every train state."""
-
-    agent: PyTree
-
-
-@struct.dataclass
-class LoopState(HasAgent):
+class LoopState:
     """The fields of a train state that the env loop, the evaluation and the chunk summary read, for one seed.
 
-    A trainer's state subclasses it and adds its own fields (after these, unless a mixin places them earlier:
-    see `off_policy.TrainState`).
+    A trainer's state subclasses it and adds its own fields after these.
     """
+
+    agent: PyTree
 
     env_state: State  # batched over num_envs
     obs_stats: normalization.RunningStats

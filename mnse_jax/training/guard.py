@@ -8,7 +8,7 @@ finished), the return of each environment's running episode, and every floating 
 The flags travel with the metrics the host already fetches, so the check costs no extra transfer and no host
 round trip per update.
 
-On the host, `mark(record, seeds)` pops the flags, writes the diverged quantities' names as `nonfinite` into the
+On the host, `mark(record, runs)` pops the flags, writes the diverged quantities' names as `nonfinite` into the
 metrics row, writes non-finite values as the strings "nan", "inf", "-inf" and a return or success rate of a chunk
 in which no episode finished as null (with `train/episodes` 0), and returns the diverged seeds; `stop_if_diverged`
 turns them into one `Diverged` error line.
@@ -69,31 +69,31 @@ def _text(value: float) -> float | str:
     return value if math.isfinite(value) else ("nan" if math.isnan(value) else ("inf" if value > 0 else "-inf"))
 
 
-def mark(record: dict[str, Any], seeds: int) -> dict[int, list[str]]:
-    """Pop the flags from a host record (per-seed floats / lists), mark its values; {seed: names} of diverged seeds.
+def mark(record: dict[str, Any], runs: int) -> dict[int, list[str]]:
+    """Pop the flags from a host record (per-run floats / lists), mark its values; {run index: names} of diverged runs.
 
     Evaluation values (`eval/*`, computed outside the chunk) are checked here on the host.
     """
-    per_seed = lambda v: np.asarray(v, dtype=np.float64).reshape(seeds)
+    per_run = lambda v: np.asarray(v, dtype=np.float64).reshape(runs)
     bad: dict[int, list[str]] = {}
     for key in [k for k in record if k.startswith(FLAG)]:
-        for seed in np.flatnonzero(per_seed(record.pop(key)) > 0):
-            bad.setdefault(int(seed), []).append(key[len(FLAG) :])
-    episodes = per_seed(record[EPISODES]) if EPISODES in record else np.ones(seeds)
+        for run in np.flatnonzero(per_run(record.pop(key)) > 0):
+            bad.setdefault(int(run), []).append(key[len(FLAG) :])
+    episodes = per_run(record[EPISODES]) if EPISODES in record else np.ones(runs)
     for key, value in record.items():
-        if not isinstance(value, (float, list)) or np.size(value) != seeds:  # host-wide values: time_s, ...
+        if not isinstance(value, (float, list)) or np.size(value) != runs:  # host-wide values: time_s, ...
             continue
-        values = per_seed(value)
+        values = per_run(value)
         if key.startswith("eval/"):
-            for seed in np.flatnonzero(~np.isfinite(values)):
-                bad.setdefault(int(seed), []).append(key)
+            for run in np.flatnonzero(~np.isfinite(values)):
+                bad.setdefault(int(run), []).append(key)
         shown = [
             None if key in PER_EPISODE and n == 0 else _text(float(v)) for v, n in zip(values, episodes, strict=True)
         ]
-        record[key] = shown[0] if seeds == 1 else shown
+        record[key] = shown[0] if runs == 1 else shown
     if bad:
-        names = [bad.get(s, []) for s in range(seeds)]
-        record["nonfinite"] = names[0] if seeds == 1 else names
+        names = [bad.get(s, []) for s in range(runs)]
+        record["nonfinite"] = names[0] if runs == 1 else names
     return dict(sorted(bad.items()))
 
 

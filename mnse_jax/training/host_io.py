@@ -16,12 +16,12 @@ METRICS_FILE = "metrics.jsonl"
 CURVE_FILE = "learning_curve.png"
 
 
-def host_values(metrics: dict[str, jax.Array], seeds: int) -> dict[str, Any]:
-    """Per-seed values as a float (one seed) or a list of floats (several)."""
+def host_values(metrics: dict[str, jax.Array], runs: int) -> dict[str, Any]:
+    """Per-run values as a float (one run) or a list of floats, one per run (seeds, times the values of a sweep)."""
     out: dict[str, Any] = {}
     for k, v in metrics.items():
-        arr = np.asarray(v, dtype=np.float64).reshape(seeds)
-        out[k] = float(arr[0]) if seeds == 1 else arr.tolist()
+        arr = np.asarray(v, dtype=np.float64).reshape(runs)
+        out[k] = float(arr[0]) if runs == 1 else arr.tolist()
     return out
 
 

@@ -182,7 +182,7 @@ def _run_locked(
     if parallel_compile_on(config):
         skip = ("init", "prefill") if restoring else ()
         fns = compile_ahead(fns, layout.keys(config), skip=skip, spec=layout.spec)
-    seeds = config.num_runs  # the leading axis of every leaf: seeds, times coefficients in a sweep
+    runs = config.num_runs  # the leading axis of every leaf: seeds, times the values of a sweep
     start_chunk = 0
     primary = distributed.is_primary()
     if restoring:
@@ -221,16 +221,16 @@ def _run_locked(
                     break
                 with guarded(f"chunk {chunk + 1}" + (" (compiling included)" if chunk == start_chunk else "")):
                     state, metrics = fns.chunk(state)
-                    record = {"chunk": chunk + 1, **host_values(layout.host_metrics(metrics), seeds)}
+                    record = {"chunk": chunk + 1, **host_values(layout.host_metrics(metrics), runs)}
                 now = time.perf_counter()
                 record["env_steps"] = config.env_steps_after(chunk + 1)
-                record["env_steps_per_s"] = config.chunk_env_steps * seeds / (now - last_time)
+                record["env_steps_per_s"] = config.chunk_env_steps * runs / (now - last_time)
                 record["time_s"] = now - start_time
                 last = chunk + 1 == config.num_chunks
                 if (chunk + 1) % config.chunks_per_eval == 0 or last:
                     with guarded(f"the evaluation after chunk {chunk + 1}"):
-                        record.update(host_values(layout.host_metrics(fns.evaluate(state)), seeds))
-                diverged = guard.mark(record, seeds)
+                        record.update(host_values(layout.host_metrics(fns.evaluate(state)), runs))
+                diverged = guard.mark(record, runs)
                 with whole_writes():
                     writer.write({"chunk": chunk + 1, **labels, **record})
                 guard.stop_if_diverged(diverged, record, run_dir, ckpt.latest_step(), config.run_labels)

@@ -20,7 +20,6 @@ from mnse_jax.core import normalization
 from mnse_jax.core.types import Agent, Metrics, PyTree, Transition
 from mnse_jax.envs import Env, spec
 from mnse_jax.training.base import (
-    HasAgent,
     LoopState,
     Trainer,
     discount,
@@ -36,20 +35,10 @@ from mnse_jax.training.evaluate import make_evaluate
 
 
 @struct.dataclass
-class HasBuffer(HasAgent):
-    """The replay buffer, placed right after `agent` in `TrainState` (see there)."""
+class TrainState(LoopState):
+    """Everything that evolves during off-policy training, for one seed: `LoopState` and the replay buffer."""
 
     buffer: buffer_lib.ReplayBuffer
-
-
-@struct.dataclass
-class TrainState(LoopState, HasBuffer):
-    """Everything that evolves during off-policy training, for one seed: `LoopState` and the replay buffer.
-
-    Its fields, in this order, are those of every checkpoint written so far: agent, buffer, env_state, obs_stats,
-    key, eval_key, env_steps, updates, episode_return (dataclass fields follow the reversed method resolution
-    order: `HasAgent`, `HasBuffer`, `LoopState`).
-    """
 
 
 def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:

@@ -135,8 +135,7 @@ def log_det_jacobian(theta: jax.Array, e: jax.Array, slope_floor: float = 0.0) -
 
     Piecewise constant in e (zero derivative w.r.t. e almost everywhere); smooth in theta.
     """
-    _check(theta, e, "e")
-    i = _x_bin(e, theta.shape[-1])[1]
+    i = segment_index(theta, e)
     return jnp.sum(_gather(log_slopes(theta, slope_floor), i), axis=-1)
 
 

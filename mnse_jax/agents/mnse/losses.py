@@ -17,7 +17,7 @@ import jax
 import jax.numpy as jnp
 
 from mnse_jax.agents.mnse import action_map
-from mnse_jax.agents.mnse.inverse_dynamics import accuracy, log_prob
+from mnse_jax.agents.mnse.inverse_dynamics import accuracy, nll_loss
 from mnse_jax.core.update import weighted_mean
 
 ESTIMATORS = ("paper", "score")  # score-function estimators of theta_loss
@@ -55,7 +55,7 @@ def theta_score(
         return -action_map.log_det_jacobian(theta, jax.lax.stop_gradient(e), slope_floor)
     if log_pi_inner_fn is None:
         raise ValueError("estimator='score' needs log_pi_inner_fn(e) -> (B,), got None")
-    return log_pi_inner_fn(e) - action_map.log_det_jacobian(theta, e, slope_floor)
+    return action_map.log_prob_env_action(theta, log_pi_inner_fn(e), e, slope_floor)
 
 
 def theta_loss(
@@ -166,7 +166,6 @@ def inverse_dynamics_loss(
     action under the CURRENT map, f_theta^{-1}(a), so p_inv tracks theta (docs/mnse.md).
     """
     logits = apply_fn(params, obs, next_obs)
-    lp = log_prob(logits, e)  # (B,)
-    loss = -jnp.mean(lp)
+    loss = nll_loss(logits, e)
     metrics = {"inv_nll": loss, "inv_accuracy": accuracy(logits, e), "gap_term": -loss}
     return loss, metrics
