@@ -4,7 +4,7 @@
     python -m experiments.plot_results results/<compare_algos folder> # one curve per algorithm
     python -m experiments.plot_results results/<bonus_sweep folder>   # one curve per bonus coefficient
 
-A folder with `brax_metrics.jsonl` is a `benchmarks.sac_vs_brax` result; one whose `summary.json` lists `coefs` is
+A folder with `brax_metrics.jsonl` is a `experiments.sac_vs_brax` result; one whose `summary.json` lists `coefs` is
 an `experiments.bonus_sweep` result (its `metrics.jsonl` holds coefficient-major runs); otherwise every
 `<algo>/metrics.jsonl` (from `experiments.compare_algos`) becomes one curve. Writes `learning_curves.png` into the
 folder.

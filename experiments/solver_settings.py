@@ -1,6 +1,6 @@
 """Effect of MuJoCo's solver settings on returns and speed: Brax's per-env default vs a cheaper setting.
 
-    python -m benchmarks.solver_settings --out results/solver_settings --envs halfcheetah,hopper,walker2d \
+    python -m experiments.solver_settings --out results/solver_settings --envs halfcheetah,hopper,walker2d \
         --settings default,1x4 --seeds 2 --steps 300000
 
 Brax leaves halfcheetah/hopper/walker2d on MuJoCo's default solver (4 iterations, 50 line-search iterations)

@@ -1,6 +1,6 @@
 """Our SAC against Brax's `brax.training.agents.sac.train` on MJX ant, matched settings, one process, one device.
 
-    python -m benchmarks.sac_vs_brax --out results/ant_sac_vs_brax --steps 1000000
+    python -m experiments.sac_vs_brax --out results/ant_sac_vs_brax --steps 1000000
 
 Writes, under --out: `ours_metrics.jsonl` (our run's metrics), `brax_metrics.jsonl` (Brax's progress_fn records,
 appended as they arrive), and `summary.json` (provenance, settings, env steps/s, final returns). Run
