@@ -1,15 +1,18 @@
-"""The throughput benchmark (benchmarks.throughput): its bookkeeping (ratios, targets, budget, timing) on hand-made
-numbers, and its CPU-sized variant end to end (no timing assertions)."""
+"""The throughput benchmark (benchmarks.throughput): its bookkeeping (ratios, targets, budget, timing) and named
+speed variants on hand-made numbers, and its CPU-sized variant end to end (no timing assertions)."""
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 
 import pytest
 
 from benchmarks import profile_summary
-from benchmarks.throughput import cli, harness, report, settings
+from benchmarks.throughput import cases, cli, settings
+from benchmarks.throughput.settings import VARIANTS, variant
+from mnse_jax.config import TrainConfig
 
 
 def test_summarize_ratios_and_targets_from_hand_numbers():
@@ -35,7 +38,7 @@ def test_summarize_ratios_and_targets_from_hand_numbers():
             "mnse/sampled128": {"ms_per_update": 0.3},  # no isolated 1-seed MNSE case
         },
     }
-    s = report.summarize(sections)
+    s = cli.summarize(sections)
     assert s["sampled_minus_isolated_ms"] == {"sac/sampled128": pytest.approx(0.02), "mnse/sampled128": None}
     assert s["ours_over_brax"]["sac/128/0.25"] == pytest.approx(3.0)
     assert s["ours_over_brax"]["mnse/128/0.25"] == pytest.approx(2.5)
@@ -49,45 +52,8 @@ def test_summarize_ratios_and_targets_from_hand_numbers():
     assert t["mnse_time_over_sac<=1.15 (max over settings)"]["met"] is False  # 1.2 at 128 envs
     assert t["seeds16_speedup>=5 (min over algos)"] == {"value": pytest.approx(4.0), "met": False}
     assert t["sac_startup_to_first_eval_s<30"] == {"value": 31.5, "met": False}
-    empty = report.summarize({})
+    empty = cli.summarize({})
     assert all(v == {"value": None, "met": None} for v in empty["targets"].values())
-
-
-def test_summarize_train_variants_against_base_and_brax():
-    sps = lambda v: {"env_steps_per_s": v}
-    base = {
-        "sac/128/0.25": sps(30_000.0),
-        "mnse/128/0.25": sps(25_000.0),
-        "brax/128/0.25": sps(10_000.0),
-        "sac/1024/1": {"error": "RuntimeError: out of memory"},
-        "mnse/1024/1": sps(3_600.0),
-        "brax/1024/1": sps(1_000.0),
-    }
-    variants = {
-        "sac+unroll4/128/0.25": sps(36_000.0),
-        "mnse+unroll4/128/0.25": sps(20_000.0),
-        "sac+unroll4/1024/1": sps(4_000.0),
-        "mnse+unroll4/1024/1": {"skipped": "budget"},
-    }
-    s = report.summarize({"train": {**base, **variants}})
-    speedup = s["variant_speedup"]
-    assert speedup.keys() == variants.keys()
-    assert speedup["sac+unroll4/128/0.25"] == pytest.approx(36_000 / 30_000)
-    assert speedup["mnse+unroll4/128/0.25"] == pytest.approx(20_000 / 25_000)
-    assert speedup["sac+unroll4/1024/1"] is None  # its base failed
-    assert speedup["mnse+unroll4/1024/1"] is None  # the variant was skipped
-    brax = s["ours_over_brax"]
-    assert brax["sac+unroll4/128/0.25"] == pytest.approx(3.6)
-    assert brax["mnse+unroll4/128/0.25"] == pytest.approx(2.0)
-    assert brax["sac+unroll4/1024/1"] == pytest.approx(4.0)
-    assert brax["mnse+unroll4/1024/1"] is None
-    # The base ratios and the targets are those of the base programs alone: the variants change neither.
-    alone = report.summarize({"train": base})
-    for key, value in alone["ours_over_brax"].items():
-        assert brax[key] == value, key
-    assert s["mnse_time_over_sac"] == alone["mnse_time_over_sac"]
-    assert s["mnse_time_over_sac"]["128/0.25"] == pytest.approx(1.2)
-    assert s["targets"] == alone["targets"]
 
 
 def test_set_overrides_parse_literals_and_reach_the_config():
@@ -107,7 +73,7 @@ def test_set_overrides_parse_literals_and_reach_the_config():
 
 def test_timed_runs_warmup_then_repeats_and_threads_the_carry():
     calls = []
-    carry, times = harness.timed(lambda c: calls.append(c) or c + 1, 0, repeats=3, warmup=2)
+    carry, times = cases.timed(lambda c: calls.append(c) or c + 1, 0, repeats=3, warmup=2)
     assert calls == [0, 1, 2, 3, 4] and carry == 5
     assert len(times) == 3 and all(t >= 0 for t in times)
 
@@ -120,11 +86,14 @@ def test_parse_quick_defaults_flags_win_and_bad_sections_raise():
     assert full.buffer_size == 1_000_000 and full.batch_size == 256 and full.budget_s == 480.0
     with pytest.raises(ValueError, match="--sections"):
         settings.parse(["--sections", "physics,warp"])
+    with pytest.raises(ValueError, match="'unroll8' is not allowed"):  # before any case runs
+        settings.parse(["--update-variants", "unroll4,unroll8"])
+    assert settings.parse(["--update-variants="]).update_variants == ""  # none
 
 
 def test_run_cases_records_errors_and_skips_what_no_longer_fits(tmp_path):
     args = settings.parse(["--quick", "--budget-s", "0.3"])
-    bench = harness.Bench(args, tmp_path / "b.json", {"meta": {}, "sections": {}})
+    bench = cli.Bench(args, tmp_path / "b.json", {"meta": {}, "sections": {}})
 
     def slow():
         time.sleep(0.2)
@@ -134,7 +103,7 @@ def test_run_cases_records_errors_and_skips_what_no_longer_fits(tmp_path):
         raise RuntimeError("no such env")
 
     cases = [("b", broken), ("a", slow), ("c", slow), ("d", slow)]
-    harness.run_cases(bench, "physics", cases)
+    cli.run_cases(bench, "physics", cases)
     got = json.loads((tmp_path / "b.json").read_text())["sections"]["physics"]
     assert got["a"]["env_steps_per_s"] == 1.0 and got["a"]["case_wall_s"] >= 0.2
     assert "RuntimeError: no such env" in got["b"]["error"]
@@ -146,7 +115,7 @@ def test_run_cases_records_errors_and_skips_what_no_longer_fits(tmp_path):
 def test_quick_benchmark_writes_every_section(tmp_path, capsys):
     """The CPU variant end to end: pointmass, SAC, no Brax, no MJX; keys only, never timings."""
     out = tmp_path / "bench"
-    argv = ["--quick", "--skip-brax", "--algos", "sac", "--physics-num-envs", "16", "--seeds", "1"]
+    argv = ["--quick", "--skip-brax", "--algos", "sac", "--seeds", "1"]
     results = cli.main([*argv, "--update-seeds", "2", "--out", str(out)])
     written = json.loads((out / settings.JSON_NAME).read_text())
     assert written["sections"].keys() == set(settings.SECTIONS)
@@ -170,21 +139,14 @@ def test_quick_benchmark_writes_every_section(tmp_path, capsys):
     assert written["summary"]["sampled_minus_isolated_ms"] == {"sac/sampled8": None}  # no 1-seed isolated case
     train = s["train"]["sac/8/0.25"]
     assert train["env_steps_per_s"] > 0 and train["updates_per_chunk"] == train["env_steps_per_chunk"] // 4
-    # The quick train variant, per algo that ran (`--algos sac`: no mnse cases), beside its base.
-    assert meta["train_variants"] == ["unroll4"]
-    variant = s["train"]["sac+unroll4/8/0.25"]
-    assert variant["variant"] == "unroll4" and variant["env_steps_per_s"] > 0, variant
-    assert variant["updates_per_chunk"] == train["updates_per_chunk"]
-    assert not any(name.startswith("mnse") for name in s["train"])
-    speedup = written["summary"]["variant_speedup"]["sac+unroll4/8/0.25"]
-    assert speedup == pytest.approx(variant["env_steps_per_s"] / train["env_steps_per_s"])
-    assert written["summary"]["ours_over_brax"]["sac+unroll4/8/0.25"] is None  # --skip-brax
+    assert s["train"].keys() == {"sac/8/0.25"}  # `--algos sac`, `--skip-brax`
+    assert written["summary"]["ours_over_brax"]["sac/8/0.25"] is None
     assert s["seeds"]["sac/seeds1"]["reused_from"] == "train/sac/8/0.25"
     comp = s["compile"]["sac/pointmass"]
     assert comp["compile_s_by_program"].keys() == {"init", "prefill", "chunk", "evaluate"}
     assert comp["to_first_eval_s"] >= comp["startup_s"] > 0
     assert "device_memory" in comp  # None on CPU
-    assert set(written["summary"]["targets"]) == set(report.summarize({})["targets"])
+    assert set(written["summary"]["targets"]) == set(cli.summarize({})["targets"])
     table = capsys.readouterr().out
     assert "env steps/s" in table and "sac/8/0.25" in table and "targets:" in table
 
@@ -230,3 +192,26 @@ def test_quick_update_section_with_profile_traces_each_case(tmp_path):
         assert profile["units_per_call"] == written["sections"]["update"][name]["updates_per_call"]
         assert profile["lines"], profile  # at least one line with events
         assert all(line["events_per_unit"] > 0 and line["top"] for line in profile["lines"].values())
+
+
+def test_variant_returns_the_table_entry_and_each_is_a_valid_config():
+    assert "base" in VARIANTS and variant("base").config == {} and variant("base").compiler_options == {}
+    assert variant("unroll4").config == {"update_unroll": 4}
+    fields = {f.name for f in dataclasses.fields(TrainConfig)}
+    for name, entry in VARIANTS.items():
+        assert variant(name) is entry
+        assert set(entry.config) <= fields, name
+        assert all(isinstance(k, str) and k.startswith("xla_") for k in entry.compiler_options), name
+        config = TrainConfig.from_preset("smoke", env="pointmass", **entry.config)  # validates
+        for key, value in entry.config.items():
+            assert getattr(config, key) == value, (name, key)
+
+
+@pytest.mark.parametrize("bad", ["unroll8", "", "BASE"])
+def test_unknown_variant_raises_naming_the_allowed_ones(bad):
+    with pytest.raises(ValueError, match="not allowed") as err:
+        variant(bad)
+    message = str(err.value)
+    assert repr(bad) in message
+    allowed = message.split("allowed:")[-1]
+    assert all(name in allowed for name in VARIANTS), message

@@ -7,9 +7,10 @@ compile time and memory, and the latency of one fused gradient update. One proce
 Everything is timed after a warm-up call, synchronized with `block_until_ready`, as the median of repeats. The
 JSON (`--out DIR/bench_throughput.json`) is rewritten after every case, so a time-out keeps what finished;
 `--budget-s` skips the cases that would not fit. Sections (`--sections`, run in the order given):
-compile, update, train, seeds, physics. docs/performance.md describes the method and the targets.
+compile, update, train, seeds, physics. `--set KEY=VALUE` overrides our programs' TrainConfig. The fixed sizes
+(ant, batch 256, 256x256, buffer 1e6; pointmass and tiny with `--quick`) are `settings.FULL` and `settings.QUICK`.
+docs/performance.md describes the method and the targets.
 
-Modules: `settings` (defaults, command line, configs), `harness` (clock, budget, JSON), `cases` (the measured
-programs), `brax_baseline` (Brax's SAC), `sections`, `report` (ratios, targets, table), `variants` (speed
-variants), `cli` (`main`).
+Modules: `settings` (defaults, command line, configs, speed variants), `cases` (the measured programs and their
+clock), `cli` (sections, budget, JSON, summary, table; `main`).
 """

@@ -1,19 +1,22 @@
 """The measured programs: the physics alone, one fused update (isolated and as the training program samples it),
-our training chunk, and a fresh trainer compiled to its first evaluation. Each returns one JSON-ready record."""
+our training chunk, Brax's SAC at the same settings, and a fresh trainer compiled to its first evaluation. Each
+returns one JSON-ready record. Every program is timed after a warm-up call, synchronized, as the median of repeats."""
 
 from __future__ import annotations
 
 import argparse
+import functools
 import math
 import time
+from collections.abc import Callable
 from typing import Any
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
-from benchmarks.throughput.harness import compile_timed, maybe_profile, median, program_memory, timed
-from benchmarks.throughput.settings import base_config, floats, ints, train_config
-from benchmarks.throughput.variants import variant
+from benchmarks.profile_summary import profiled
+from benchmarks.throughput.settings import base_config, floats, ints, train_config, variant
 from mnse_jax.config import TrainConfig
 from mnse_jax.core.types import Transition
 from mnse_jax.envs import make as make_env
@@ -21,6 +24,47 @@ from mnse_jax.envs import spec
 from mnse_jax.training import make_trainer
 from mnse_jax.training.off_policy import make_agent, make_update_agent
 from mnse_jax.training.programs import commit, compile_ahead, compile_trainer, parallel_compile_on, seed_keys
+
+
+def median(times: list[float]) -> float:
+    return float(np.median(times))
+
+
+def timed(fn: Callable[[Any], Any], carry: Any, repeats: int, warmup: int = 1) -> tuple[Any, list[float]]:
+    """Call `carry = fn(carry)` `warmup` times, then `repeats` times, each synchronized; the timed seconds."""
+    for _ in range(warmup):
+        carry = jax.block_until_ready(fn(carry))
+    times = []
+    for _ in range(repeats):
+        t = time.perf_counter()
+        carry = jax.block_until_ready(fn(carry))
+        times.append(time.perf_counter() - t)
+    return carry, times
+
+
+def compile_timed(jitted: Any, *args: Any, options: dict[str, Any] | None = None) -> tuple[Any, float]:
+    """lower + compile of a jitted function for `args` with XLA compiler `options`; (executable, seconds)."""
+    t = time.perf_counter()
+    compiled = jitted.lower(*args).compile(compiler_options=options or None)
+    return compiled, time.perf_counter() - t
+
+
+def maybe_profile(a: argparse.Namespace, fn: Callable[[Any], Any], carry: Any, updates: int) -> dict[str, Any]:
+    """With `--profile`: {"profile": one more call traced, per update (benchmarks/profile_summary.py)}; else {}."""
+    if not a.profile:
+        return {}
+    return {"profile": profiled(fn, carry, updates)[1]}
+
+
+def program_memory(compiled: Any) -> dict[str, int] | None:
+    """XLA's memory analysis of one executable (argument/output/temp bytes), None where unavailable."""
+    try:
+        stats = compiled.memory_analysis()
+    except Exception:  # not implemented on every backend
+        return None
+    names = ("argument", "output", "alias", "temp", "generated_code")
+    out = {n: int(getattr(stats, f"{n}_size_in_bytes")) for n in names if hasattr(stats, f"{n}_size_in_bytes")}
+    return out or None
 
 
 def physics_case(env: Any, n: int, steps: int, repeats: int) -> dict[str, Any]:
@@ -121,20 +165,18 @@ def cached_init(config: TrainConfig, fns: Any, keys: jax.Array) -> tuple[Any, fl
     return INIT_CACHE[init_key], compile_s
 
 
-def ours_case(a: argparse.Namespace, algo: str, n: int, ratio: float, seeds: int, name: str = "base") -> dict:
+def ours_case(a: argparse.Namespace, algo: str, n: int, ratio: float, seeds: int) -> dict:
     """Our compiled chunk (the program the host loop runs), vmapped over seeds, timed after a warm-up chunk.
 
     No prefill: each vector step stores its transitions before its updates sample: the buffer is never empty.
-    `name` is a speed variant (variants.py): config overrides and XLA compiler options.
     """
-    var = variant(name)
-    config = train_config(a, algo, n, ratio, seeds).replace(**var.config)
+    config = train_config(a, algo, n, ratio, seeds)
     t = time.perf_counter()
     trainer = make_trainer(config)
     fns, keys, make_s = compile_trainer(trainer), seed_keys(config), time.perf_counter() - t
     init, init_compile_s = cached_init(config, fns, keys)
     state = jax.block_until_ready(commit(init(keys)))
-    chunk, chunk_compile_s = compile_timed(fns.chunk, state, options=var.compiler_options)
+    chunk, chunk_compile_s = compile_timed(fns.chunk, state)
     step = lambda s: chunk(s)[0]
     state, times = timed(step, state, a.repeats)
     updates = config.steps_per_chunk * config.updates_per_vector_step
@@ -144,7 +186,6 @@ def ours_case(a: argparse.Namespace, algo: str, n: int, ratio: float, seeds: int
         "ms_per_update": 1e3 * median(times) / updates,
         "times_s": times,
         "seeds": seeds,
-        "variant": name,
         "env_steps_per_chunk": config.chunk_env_steps,
         "updates_per_chunk": updates,
         "make_s": make_s,
@@ -246,3 +287,81 @@ def compile_case(a: argparse.Namespace, algo: str) -> dict[str, Any]:
         memory_by_program=memory,
     )
     return rec
+
+
+def brax_case(a: argparse.Namespace, n: int, ratio: float) -> dict[str, Any]:
+    """Brax's `brax.training.agents.sac.train` at the same settings; median `training/sps` after epoch 1.
+
+    Benchmark-only changes to Brax, none inside its timed epochs: `brax_shim` (jax >= 0.11), its evaluator
+    replaced by a no-op (its `training/sps` excludes evaluation anyway), and `observation_size` precomputed
+    with `jax.eval_shape` instead of Brax's unjitted reset (tens of seconds for MJX ant).
+    """
+    from benchmarks import brax_shim
+
+    shim_used = brax_shim.install()
+    import brax.envs
+    from brax.training import acting
+    from brax.training.agents.sac import networks as sac_networks
+    from brax.training.agents.sac import train as brax_sac
+
+    from mnse_jax.envs import PointMass
+
+    env = PointMass() if a.train_env == "pointmass" else brax.envs.get_environment(a.train_env, backend="mjx")
+    obs_size = int(jax.eval_shape(env.reset, jax.random.PRNGKey(0)).obs.shape[-1])
+    env.__class__ = type(type(env).__name__, (type(env),), {"observation_size": property(lambda self: obs_size)})
+    vector_steps = train_config(a, "sac", n, ratio, 1).steps_per_chunk
+    epochs = 1 + a.repeats
+    sps: list[float] = []
+
+    def progress(step: int, metrics: dict[str, Any]) -> None:
+        if "training/sps" in metrics:  # absent from the initial (step 0) call
+            sps.append(float(metrics["training/sps"]))
+
+    networks = functools.partial(sac_networks.make_sac_networks, hidden_layer_sizes=tuple(ints(a.hidden)))
+    original, start = acting.Evaluator, time.perf_counter()
+    acting.Evaluator = _NoEvaluator
+    try:
+        brax_sac.train(
+            environment=env,
+            num_timesteps=n + epochs * vector_steps * n,
+            episode_length=a.episode_length,
+            num_envs=n,
+            num_eval_envs=1,
+            learning_rate=3e-4,
+            discounting=0.99,
+            seed=0,
+            batch_size=a.batch_size,
+            num_evals=epochs + 1,
+            normalize_observations=True,
+            reward_scaling=1.0,
+            tau=0.005,
+            min_replay_size=n,
+            max_replay_size=a.buffer_size,
+            grad_updates_per_step=round(n * ratio),
+            deterministic_eval=True,
+            network_factory=networks,
+            progress_fn=progress,
+        )
+    finally:
+        acting.Evaluator = original
+    updates = vector_steps * round(n * ratio)
+    steady = sps[1:] or sps
+    return {
+        "env_steps_per_s": median(steady),
+        "ms_per_update": 1e3 * vector_steps * n / median(steady) / updates,
+        "epoch_sps": sps,
+        "env_steps_per_epoch": vector_steps * n,
+        "updates_per_epoch": updates,
+        "wall_s": time.perf_counter() - start,
+        "shim_used": shim_used,
+    }
+
+
+class _NoEvaluator:
+    """Stands in for Brax's `acting.Evaluator` during the benchmark: passes the training metrics through."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        pass
+
+    def run_evaluation(self, params: Any, training_metrics: dict, aggregate_episodes: bool = True) -> dict:
+        return dict(training_metrics)
