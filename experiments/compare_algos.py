@@ -91,6 +91,16 @@ def record(summary: dict, name: str, result: dict, out: Path) -> None:
     print(name, json.dumps({k: v for k, v in result.items() if k != "config"}), flush=True)
 
 
+def run_arguments(parser: argparse.ArgumentParser, seeds: int, steps: int) -> argparse.Namespace:
+    """`--seeds`, `--steps` and the extra `key=value` overrides added to `parser`; parsed, `--out` created."""
+    parser.add_argument("--seeds", type=int, default=seeds)
+    parser.add_argument("--steps", type=int, default=steps)
+    parser.add_argument("overrides", nargs="*", help="extra key=value TrainConfig overrides")
+    args = parser.parse_args()
+    args.out.mkdir(parents=True, exist_ok=True)
+    return args
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--out", type=Path, required=True)
@@ -99,11 +109,7 @@ def main() -> None:
     parser.add_argument("--eap", default="1.0", help="one value or a comma list; each runs every algorithm")
     parser.add_argument("--runs-dir", type=Path, default=None, help="where the run directories go (default --out)")
     parser.add_argument("--algos", default="sac,mnse")
-    parser.add_argument("--seeds", type=int, default=3)
-    parser.add_argument("--steps", type=int, default=1_000_000)
-    parser.add_argument("overrides", nargs="*", help="extra key=value TrainConfig overrides")
-    args = parser.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
+    args = run_arguments(parser, seeds=3, steps=1_000_000)
     runs_dir = args.runs_dir or args.out
     eaps = [float(e) for e in args.eap.split(",")]
     if len(set(eaps)) != len(eaps):

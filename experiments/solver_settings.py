@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from experiments.compare_algos import header, record, train_and_summarize
+from experiments.compare_algos import header, record, run_arguments, train_and_summarize
 
 
 def solver_overrides(setting: str) -> list[str]:
@@ -29,11 +29,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--envs", default="halfcheetah,hopper,walker2d")
     parser.add_argument("--settings", default="default,1x4")
-    parser.add_argument("--seeds", type=int, default=2)
-    parser.add_argument("--steps", type=int, default=300_000)
-    parser.add_argument("overrides", nargs="*", help="extra key=value TrainConfig overrides")
-    args = parser.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
+    args = run_arguments(parser, seeds=2, steps=300_000)
     summary = header()
     for env in args.envs.split(","):
         for setting in args.settings.split(","):
