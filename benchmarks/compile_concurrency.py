@@ -91,9 +91,6 @@ def timed_compile(lowered):
 class GilProbe:
     """Counts pure-Python loop iterations per second on the calling thread while started."""
 
-    def __init__(self):
-        self.rate = None
-
     def measure(self, seconds=0.5):
         n, end = 0, time.perf_counter() + seconds
         while time.perf_counter() < end:

@@ -32,10 +32,6 @@ class Bench:
     def elapsed(self) -> float:
         return time.perf_counter() - self.start
 
-    def fits(self, estimate_s: float) -> bool:
-        """Whether a case expected to take `estimate_s` still fits in --budget-s."""
-        return self.elapsed() + estimate_s <= self.args.budget_s
-
     def save(self) -> None:
         self.results["meta"]["elapsed_s"] = self.elapsed()
         self.results["summary"] = summarize(self.results["sections"])
@@ -61,7 +57,7 @@ def run_cases(bench: Bench, section: str, cases: list[tuple[str, Callable[[], di
     for name, fn in cases:
         if name in results:  # already measured in this run (e.g. 1 seed in the train section)
             continue
-        if not bench.fits(slowest):
+        if bench.elapsed() + slowest > bench.args.budget_s:  # the slowest case so far would not fit
             when = f"at {bench.elapsed():.0f} s, a ~{slowest:.0f} s case ends past {bench.args.budget_s:g} s"
             results[name] = {"skipped": f"budget: {when}"}
             print(f"  {section}/{name}: skipped (budget)", flush=True)
@@ -89,10 +85,8 @@ def summarize(sections: dict[str, Any]) -> dict[str, Any]:
     """Ratios and the speed targets from whatever sections finished (None where a number is missing)."""
     sps = lambda sec, name: sections.get(sec, {}).get(name, {}).get("env_steps_per_s")
     div = lambda x, y: x / y if x is not None and y else None
-    train, out = (
-        sections.get("train", {}),
-        {"ours_over_brax": {}, "mnse_time_over_sac": {}, "seeds_speedup": {}},
-    )
+    train = sections.get("train", {})
+    out: dict[str, Any] = {"ours_over_brax": {}, "mnse_time_over_sac": {}, "seeds_speedup": {}}
     algos = sorted({name.split("/", 1)[0] for name in train} - {"brax"})  # sac, mnse, ...
     for setting in sorted({name.split("/", 1)[1] for name in train}):
         for algo in algos:
@@ -137,15 +131,10 @@ def table(results: dict[str, Any]) -> str:
                 f"{c:>{w}.4g}" if isinstance(c, float) else f"{'-':>{w}}"
                 for c, w in zip(cells, (12, 10, 10), strict=True)
             ]
-            note = (
-                r.get("skipped")
-                or r.get("error")
-                or (
-                    f"first eval {r['to_first_eval_s']:.1f} s, startup {r['startup_s']:.1f} s"
-                    if "startup_s" in r
-                    else ""
-                )
+            startup = (
+                f"first eval {r['to_first_eval_s']:.1f} s, startup {r['startup_s']:.1f} s" if "startup_s" in r else ""
             )
+            note = r.get("skipped") or r.get("error") or startup
             lines.append(f"{section:<8} {name:<26} {' '.join(text)} {note}")
     lines.append("targets: " + json.dumps(results["summary"]["targets"]))
     return "\n".join(lines)
