@@ -1,6 +1,6 @@
 """Effect of MuJoCo's solver settings on returns and speed: Brax's per-env default vs a cheaper setting.
 
-    python -m benchmarks.solver_settings --out results/solver_settings --envs halfcheetah,hopper,walker2d \
+    python -m experiments.solver_settings --out results/solver_settings --envs halfcheetah,hopper,walker2d \
         --settings default,1x4 --seeds 2 --steps 300000
 
 Brax leaves halfcheetah/hopper/walker2d on MuJoCo's default solver (4 iterations, 50 line-search iterations)
@@ -14,7 +14,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from experiments.compare_algos import header, record, train_and_summarize
+from experiments.compare_algos import header, record, run_arguments, train_and_summarize
 
 
 def solver_overrides(setting: str) -> list[str]:
@@ -29,11 +29,7 @@ def main() -> None:
     parser.add_argument("--out", type=Path, required=True)
     parser.add_argument("--envs", default="halfcheetah,hopper,walker2d")
     parser.add_argument("--settings", default="default,1x4")
-    parser.add_argument("--seeds", type=int, default=2)
-    parser.add_argument("--steps", type=int, default=300_000)
-    parser.add_argument("overrides", nargs="*", help="extra key=value TrainConfig overrides")
-    args = parser.parse_args()
-    args.out.mkdir(parents=True, exist_ok=True)
+    args = run_arguments(parser, seeds=2, steps=300_000)
     summary = header()
     for env in args.envs.split(","):
         for setting in args.settings.split(","):
