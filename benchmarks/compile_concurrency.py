@@ -1,7 +1,7 @@
 """Can the four programs of an mnse_jax run be XLA-compiled concurrently in threads? (start-up time)
 
     python -m benchmarks.compile_concurrency --json $OUT/ant.json --commit-abstract -- env=ant
-    python -m benchmarks.compile_concurrency --modes seq,thread -- env=pointmass      # CPU, ~30 s
+    python -m benchmarks.compile_concurrency --modes seq,thread -- env=pointmass      # CPU
 
 For every mode, a *fresh* trainer + fresh jitted functions (compile_trainer(make_trainer(config))) are built, so no
 jaxpr / lowering / executable cache of an earlier mode can be hit:

@@ -1,7 +1,7 @@
 """The bonus-coefficient sweep of NovelD or MinRed (paper App. E: 5e-3 to 5e-1) as ONE compiled program.
 
     python -m experiments.bonus_sweep --algo noveld --out results/sweep_noveld_ant -- env=ant eap=0.4 seeds=3
-    python -m experiments.bonus_sweep --algo minred --smoke --out /tmp/sweep     # CPU, pointmass, 1-2 min
+    python -m experiments.bonus_sweep --algo minred --smoke --out /tmp/sweep     # CPU, pointmass
     python -m experiments.bonus_sweep --algo noveld --out results/sweep_noveld_ant --summarize-only
 
 A thin wrapper over the trainer's `noveld.coefs` / `minred.coefs` key: `python -m mnse_jax.train algo=noveld seeds=3

@@ -1,6 +1,6 @@
 """Reward per step and episode length of fixed exploration policies behind an actuator (docs/results.md).
 
-    python -m experiments.exploration_check --out results/ant_exploration_check            # CPU, ~3 minutes
+    python -m experiments.exploration_check --out results/ant_exploration_check            # CPU
 
 For each eap in --eaps and each policy (zero action; uniform u in [-1, 1], as during learning starts; 0.3 x
 uniform), it steps --envs environments of `mnse_jax.envs.make(env, actuator=..., eap=..., auto_reset=False)` for

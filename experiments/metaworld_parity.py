@@ -7,7 +7,7 @@ MuJoCo 3.3.0) and measures, per task, the gaps that tests/test_metaworld.py boun
 per-step observation/reward/info from Meta-World's recorded states, the drift of the hand and object under
 Meta-World's random action sequences after 1, 10 and 60 steps, and the scripted expert's success rate and first
 success step over Meta-World's 40 expert resets (`--steps` per episode). Prints a table; writes
-`--out/parity.json` with provenance. A CPU is enough (about 5 minutes on 2 cores).
+`--out/parity.json` with provenance. A CPU is enough (its time: docs/performance.md).
 """
 
 from __future__ import annotations

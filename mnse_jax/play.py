@@ -30,7 +30,7 @@ USAGE = """usage: python -m mnse_jax.play RUN_DIR [key=value ...] [stochastic]
   width=W height=H   frame size in pixels (default 320 x 240)
   step=S         the checkpoint step to load (default: the newest that restores)
   out=DIR        output folder (default RUN_DIR/play)
-  shadows=true   MuJoCo's shadows and reflections (off by default: 5x slower on a CPU's software renderer)
+  shadows=true   MuJoCo's shadows and reflections (off by default: much slower on a CPU's software renderer)
   html=false     no HTML page; libs=DIR inlines the page's scripts from local copies (docs/play.md)"""
 
 

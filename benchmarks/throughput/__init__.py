@@ -1,7 +1,7 @@
 """Throughput benchmark: MJX physics limit, training env steps/s of Brax SAC, our SAC and our MNSE, vmapped seeds,
 compile time and memory, and the latency of one fused gradient update. One process, one device.
 
-    python -m benchmarks.throughput --out results/bench_throughput                  # GPU, ~8 minutes
+    python -m benchmarks.throughput --out results/bench_throughput                  # GPU
     python -m benchmarks.throughput --quick --skip-brax --out /tmp/bench            # CPU smoke, pointmass
 
 Everything is timed after a warm-up call, synchronized with `block_until_ready`, as the median of repeats. The

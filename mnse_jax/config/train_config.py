@@ -81,8 +81,8 @@ class TrainConfig:
     )
     parallel_compile: bool | None = _f(
         None,
-        "XLA-compile the run's four programs concurrently in threads before the run starts (ant on a 16-core GPU "
-        "host: 73 s -> 37 s to compile); null = on unless the backend is CPU, where XLA already uses the cores",
+        "XLA-compile the run's four programs concurrently in threads before the run starts (compile times: "
+        "docs/performance.md); null = on unless the backend is CPU, where XLA already uses the cores",
     )
     devices: int | None = _f(
         None, "devices the runs are sharded over: the first N local ones per process; null = all (docs/sharding.md)"

@@ -267,7 +267,7 @@ def _make_base(
 def spec(env: Env) -> tuple[int, int]:
     """(obs_size, action_size) from ``jax.eval_shape`` of reset: traces only, never runs the physics.
 
-    Never use brax's ``env.observation_size`` for MJX envs: it runs an unjitted reset (~37 s for ant).
+    Never use brax's ``env.observation_size`` for MJX envs: it runs an unjitted reset (slow: docs/performance.md).
     """
     state = jax.eval_shape(env.reset, jax.random.PRNGKey(0))
     return int(state.obs.shape[-1]), int(env.action_size)

@@ -34,7 +34,7 @@ def _mujoco_frames(
     model: Any, states: dict[str, np.ndarray], i: int, n: int, size: tuple[int, int], shadows: bool = False
 ) -> Iterator:
     """Episode i's first n states rendered by MuJoCo (the env's "track" camera if it has one); shadows and
-    reflections only if asked (on Mesa's software renderer they make a frame about 5 times slower)."""
+    reflections only if asked (on Mesa's software renderer they make a frame much slower: docs/performance.md)."""
     import mujoco
 
     model = _copy_with_body_pos(model, states, i)

@@ -95,8 +95,8 @@ def compile_ahead(
     """The four executables, each XLA-compiled in a thread pool as soon as this thread has lowered it.
 
     Tracing and lowering hold the GIL, XLA compilation releases it, so the compiles overlap each other and the
-    lowering of the next program; no program runs before all are compiled. On the 16-core H200 host this took MJX
-    ant from 72.9 s to 37.1 s (results/compile_concurrency/); on a 2-core CPU it gains nothing (XLA's CPU compiler
+    lowering of the next program; no program runs before all are compiled. On a many-core GPU host this shortens MJX
+    ant's compilation (docs/performance.md); on a 2-core CPU it gains nothing (XLA's CPU compiler
     already uses both cores). The executables are returned and called directly: a jitted function would lower
     again for arguments whose avals differ in detail (weak types, placement). Each takes the committed state that
     the host loop passes (`commit`, or a restored checkpoint) and donates it where the jitted one does.
