@@ -172,3 +172,19 @@ def test_the_graph_counts_type_checking_imports():
         in MODULES["mnse_jax.training.memory"].read_text()
     )
     assert "mnse_jax.training.base" in import_graph(function_level=False)["mnse_jax.training.memory"]
+
+
+def test_importing_the_package_starts_no_jax_backend():
+    """Every module imports without computing with jax: `jax.distributed.initialize` (distributed=auto) must run
+    before any backend starts, and `run` calls it after the imports."""
+    import subprocess
+    import sys
+
+    code = (
+        "import importlib, sys\n"
+        f"for m in {sorted(MODULES)!r}: importlib.import_module(m)\n"
+        "import jax._src.xla_bridge as xb\n"
+        "sys.exit(0 if not xb._backends else 1)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=PACKAGE.parent)
+    assert proc.returncode == 0, proc.stderr[-2000:]

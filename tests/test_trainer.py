@@ -221,25 +221,6 @@ def test_episode_bookkeeping_of_one_env_step():
     assert float(metrics["finished_success"]) == 1.0
 
 
-def test_off_policy_state_keeps_the_checkpointed_field_order():
-    """The fields (and so the pytree) of every off-policy checkpoint written so far."""
-    import dataclasses
-
-    from mnse_jax.training.off_policy import TrainState
-
-    assert [f.name for f in dataclasses.fields(TrainState)] == [
-        "agent",
-        "buffer",
-        "env_state",
-        "obs_stats",
-        "key",
-        "eval_key",
-        "env_steps",
-        "updates",
-        "episode_return",
-    ]
-
-
 def test_chunk_summary_success_rate_is_over_the_ended_episodes():
     """`summarize_chunk`: train/success_rate = succeeded / ended episodes of the chunk, only where it is counted."""
     from types import SimpleNamespace

@@ -7,6 +7,7 @@ before the clip.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 
 import jax
@@ -15,7 +16,7 @@ import jax.numpy as jnp
 from mnse_jax.core.types import Metrics, PyTree, Transition
 
 ApplyFn = Callable[..., jax.Array]
-LOG_2PI = float(jnp.log(2.0 * jnp.pi))
+LOG_2PI = math.log(2.0 * math.pi)
 
 
 def gaussian_log_prob(loc: jax.Array, log_std: jax.Array, u: jax.Array) -> jax.Array:

@@ -52,7 +52,7 @@ class SACParts:
 
 
 def make_sac_parts(config: TrainConfig, obs_size: int, act_size: int, *, soft_target: bool = True) -> SACParts:
-    """Build SAC's networks, optimizers and update step for the given sizes (`soft_target`: losses/sac.py)."""
+    """Build SAC's networks, optimizers and update step for the given sizes (`soft_target`: `losses.py`)."""
     policy_net = GaussianPolicy(act_size, tuple(config.hidden), config.activation)
     q_net = TwinQ(tuple(config.hidden), config.activation, layer_norm=config.critic_layer_norm)
     policy_tx = optax.adam(config.actor_lr)
@@ -94,7 +94,7 @@ def make_sac_parts(config: TrainConfig, obs_size: int, act_size: int, *, soft_ta
         """Critic, then actor (against the new critic), then temperature, then the Polyak target.
 
         `log_det_fn` (the map's log |df/de|) adds the metric `map_log_det` (its mean at the actor's sample); with
-        `applied_entropy` it also turns every entropy term into the applied action's (losses/sac.py).
+        `applied_entropy` it also turns every entropy term into the applied action's (`losses.py`).
         """
         critic_key, actor_key = jax.random.split(key)
         alpha = jnp.exp(state.log_alpha)
