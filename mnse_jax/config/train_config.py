@@ -18,15 +18,14 @@ from typing import Any
 
 from mnse_jax.agents import registry as algorithms
 from mnse_jax.agents.registry import SECTIONS, section_fields
-from mnse_jax.config.checks import ConfigError
+from mnse_jax.config.checks import ConfigError, field_help
 from mnse_jax.config.presets import PRESETS, preset_values
 from mnse_jax.config.validate import follow_env, validate
 
 __all__ = ["TrainConfig", "apply_overrides", "as_dict", "build", "field_of"]
 
 
-def _f(default: Any, help: str) -> Any:
-    return field(default=default, metadata={"help": help})
+_f = field_help  # short, for the long field list below
 
 
 def _with_sections(cls: type) -> type:
