@@ -21,10 +21,13 @@ eval_every: 50000
 eval_episodes: 16
 checkpoint_every: 2000000
 progress: false
+logger: jsonl
 compile_cache: ~/.cache/mnse_jax/xla
 parallel_compile: null
 devices: null
 distributed: 'off'
+connect_timeout_s: 300.0
+stall_timeout_s: 1800.0
 batch_size: 256
 buffer_size: 1000000
 learning_starts: 10000
