@@ -82,3 +82,35 @@ def test_job_returns_the_command_status(tmp_path, name):
     proc = job(tmp_path / "out", name, 30, "echo partial > $JOB/partial.txt; exit 3")
     assert proc.returncode == 3 and f"== {name} rc=3" in proc.stdout
     assert f"{name}/partial.txt" in members(tmp_path / "out" / f"{name}.tgz")
+
+
+LANES = Path(__file__).resolve().parents[1] / "experiments" / "objective_gpu.sh"
+
+
+def test_objective_gpu_runs_each_lane_in_order_and_packs_it(tmp_path):
+    """experiments/objective_gpu.sh: one job per lane, its configurations one after another (a failing one is
+    reported and the lane goes on), each lane packed as $OUT/<prefix>I.tgz; a wrong number of lanes is refused."""
+    fake = tmp_path / "python"  # stands in for the interpreter: records its arguments where the run would write
+    fake.write_text(
+        '#!/usr/bin/env bash\nout=$4 config=$6\n[ "$config" = bad ] && { echo broken >&2; exit 1; }\n'
+        'mkdir -p "$out/$config" && echo "$@" > "$out/$config/args.txt"\n'
+    )
+    fake.chmod(0o755)
+    out, prefix = tmp_path / "out", f"pytest-{uuid.uuid4().hex[:8]}-"
+    out.mkdir()
+    env = {**os.environ, "OUT": str(out), "PYTHON": str(fake), "LANE_PREFIX": prefix}
+    cmd = ["bash", str(LANES), "1000", "2", "30", "a bad b", "c"]
+    try:
+        proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=60, cwd=LANES.parents[1])
+        assert proc.returncode == 0, proc.stdout + proc.stderr
+        assert "== bad failed" in proc.stdout
+        first, second = members(out / f"{prefix}1.tgz"), members(out / f"{prefix}2.tgz")
+        assert sorted(k for k in first if k.endswith("args.txt")) == [f"{prefix}1/a/args.txt", f"{prefix}1/b/args.txt"]
+        assert first[f"{prefix}1/a/args.txt"].split()[-4:] == [b"--seeds", b"2", b"--steps", b"1000"]
+        assert f"{prefix}2/c/args.txt" in second and not any("/a/" in k for k in second)
+    finally:
+        for i in (1, 2):
+            shutil.rmtree(JOBS_ROOT / f"{prefix}{i}", ignore_errors=True)
+    for lanes in ([], ["x"] * 9):
+        proc = subprocess.run(["bash", str(LANES), "1000", "2", "30", *lanes], env=env, capture_output=True, text=True)
+        assert proc.returncode == 2 and "give 1 to 8 lanes" in proc.stderr and proc.stderr.count("\n") == 1
