@@ -108,7 +108,7 @@ def _batch(n: int = 16, obs: int = 3, act: int = 2) -> Transition:
         reward=f(n),
         discount=jnp.ones(n),
         next_obs=f(n, obs),
-        extras={},
+        extras={"e": jnp.asarray(rng.uniform(-0.9, 0.9, size=(n, act)), jnp.float32)},  # the sampled inner action
     )
 
 
@@ -159,3 +159,21 @@ def test_resume_of_the_golden_run_matches_its_recorded_rows(tmp_path):
     assert [drop({k: g[k] for k in w}) for g, w in zip(got, want, strict=True)] == [drop(r) for r in want]
     saved = yaml.safe_load((run_dir / "config.yaml").read_text())
     assert saved["mnse"]["theta_lr"] == 0.001 and saved["total_steps"] == 5000 and "theta_lr" not in saved
+
+
+def test_a_run_saved_before_the_objective_keys_resumes_with_the_paper_objective(tmp_path):
+    """`mnse.objective` and `mnse.entropy` became `joint` / `applied` by default; a config.yaml written before the keys
+    existed ran Algorithm 1's objective, so resume fills in `paper` / `inner` (FORMER_DEFAULTS), while a new run and
+    a saved config that names the keys get what they say."""
+    run_dir = _golden(tmp_path)
+    path = run_dir / "config.yaml"
+    saved = yaml.safe_load(path.read_text())
+    assert TrainConfig.from_preset("smoke", algo="mnse").mnse.objective == "joint"
+    assert load_saved_config(run_dir).mnse.objective == "paper"  # named in the file
+    del saved["mnse"]["objective"], saved["mnse"]["entropy"]
+    path.write_text(yaml.safe_dump(saved))
+    config = load_saved_config(run_dir)
+    assert (config.mnse.objective, config.mnse.entropy) == ("paper", "inner")
+    saved["mnse"]["theta_estimator"], saved["mnse"]["entropy"] = "model", "applied"
+    path.write_text(yaml.safe_dump(saved))
+    assert (load_saved_config(run_dir).mnse.objective, load_saved_config(run_dir).mnse.entropy) == ("paper", "applied")

@@ -25,7 +25,7 @@ def final(metrics, key: str) -> float:
 @pytest.fixture(scope="module")
 def onestep_runs():
     out = {}
-    for name, keys in (("sac", {"algo": "sac"}), ("mnse", {"algo": "mnse"}), ("frozen", FROZEN)):
+    for name, keys in (("sac", {"algo": "sac"}), ("mnse", PAPER), ("frozen", FROZEN)):
         config = TrainConfig.from_preset("smoke", **keys, **ONESTEP)
         state, metrics = jax.jit(make_trainer(config).train)(jax.random.PRNGKey(0))
         out[name] = (config, state, metrics)
@@ -33,6 +33,10 @@ def onestep_runs():
 
 
 FROZEN = {"algo": "mnse", "mnse.theta_lr": 0.0}  # the map held at the identity: a control that must match SAC
+# The mechanism of the paper's section 5 (theta on the gap alone): with zero reward the default joint objective is
+# alpha * gap on the stored inner actions, and in 8000 steps it moves the dead share only from 0.570 to 0.549
+# (the paper's objective: to 0.425; docs/mnse.md, section 7).
+PAPER = {"algo": "mnse", "mnse.objective": "paper", "mnse.entropy": "inner"}
 
 
 def test_mnse_with_a_frozen_identity_map_matches_sac(onestep_runs):

@@ -36,6 +36,9 @@ def test_jobs_split_until_each_fits_a_call():
     whole = grid.fig4(grid.Options(envs=("ant",), algos=("sac",)))
     assert len(whole) == 1 and "eaps=[1,0.6,0.4,0.2,0.1]" in whole[0].keys and "preset=fast" in whole[0].keys
     assert all(len(call) >= 1 for call in grid.calls(jobs, 200.0))
+    # The figures run the paper's MNSE (Algorithm 1's objective), not the package's default joint objective.
+    assert all({"mnse.objective=paper", "mnse.entropy=inner"} <= set(j.keys) for j in jobs)
+    assert not any("mnse.objective" in k for k in whole[0].keys)
 
 
 def test_fig3_waits_for_the_coefficient_selection(tmp_path):

@@ -21,6 +21,9 @@ COEF_GRID = (5e-3, 1.5e-2, 5e-2, 1.5e-1, 5e-1)  # the paper's search range for N
 SELECT_SEED = 100  # coefficients are chosen on seeds 100, 101, ...: never the reported ones (0 .. seeds-1)
 # Every run of a figure uses this preset per algorithm (recorded in its config.yaml).
 PRESET = {"sac": "fast", "mnse": "fast", "td3": "fast", "noveld": "fast", "minred": "fast", "ppo": "ppo_mjx"}
+# The figures measure the paper's method: MNSE with Algorithm 1's objective, not this package's default (the joint
+# objective; docs/mnse.md, section 7).
+ALGO_KEYS = {"mnse": ("mnse.objective=paper", "mnse.entropy=inner")}
 PPO_OWN_STEPS = 20_000_000  # Figure 4's PPO at its own budget, reported separately (name "ppo_own")
 
 # Device-time model (one H200; docs/performance.md, results.md, ppo.md: ant, fast / ppo_mjx presets): env steps/s
@@ -85,7 +88,8 @@ def table2_eap(env: str) -> float:
 def _keys(o: Options, env: str, algo: str, steps: int, *extra: str) -> tuple[str, ...]:
     preset = o.preset or PRESET[algo]
     base = (f"preset={preset}", f"env={env}", f"algo={algo}", f"total_steps={steps}", f"ctrl_cost_on={o.ctrl_cost_on}")
-    return (*base, f"checkpoint_every={steps}", "progress=false", *extra, *o.overrides)
+    keys = (*ALGO_KEYS.get(algo, ()), *extra, *o.overrides)
+    return (*base, f"checkpoint_every={steps}", "progress=false", *keys)
 
 
 def _fit(figure: str, env: str, algo: str, name: str, o: Options, steps: int, eaps: tuple, extra: tuple) -> list[Job]:

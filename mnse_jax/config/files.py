@@ -26,6 +26,9 @@ RESUMABLE = frozenset(
     {"resume", "total_steps", "eval_every", "checkpoint_every", "progress", "compile_cache", "parallel_compile"}
     | {"devices", "distributed", "connect_timeout_s", "stall_timeout_s"}
 )
+# Section keys whose default changed: a saved section without the key ran with the old value, so resume fills that
+# in (the new default would silently change what a resumed run computes).
+FORMER_DEFAULTS = {"mnse": {"objective": "paper", "entropy": "inner"}}
 
 
 def schema() -> DictConfig:
@@ -80,8 +83,13 @@ def saved_values(run_dir: str | Path) -> dict[str, Any]:
 
 
 def load_saved_config(run_dir: str | Path) -> TrainConfig:
-    """The validated configuration of a run directory (its `config.yaml`)."""
-    cfg = merge(schema(), saved_values(run_dir), f"resume={str(run_dir)!r}")
+    """The validated configuration of a run directory (its `config.yaml`); a section written before one of its keys
+    existed gets that key's former default (FORMER_DEFAULTS)."""
+    saved = saved_values(run_dir)
+    for name, former in FORMER_DEFAULTS.items():
+        if isinstance(saved.get(name), dict):
+            saved[name] = former | saved[name]
+    cfg = merge(schema(), saved, f"resume={str(run_dir)!r}")
     try:
         return build(values_of(cfg))
     except ConfigError as err:

@@ -28,12 +28,12 @@ class MNSEConfig(Section):
     theta_baseline: str = field_help("none", "variance reduction of the theta gradient: none or mean (batch baseline)")
     gap_reward: bool = field_help(False, "Eq. 9 reading: add alpha * log p_inv(e|s,s') to the reward")
     objective: str = field_help(
-        "paper",
-        "theta's objective: paper (the gap alone, Algorithm 1 line 9, on re-inverted e) or joint (Eq. 9: "
-        "Q(s, f_theta(e)) + alpha * gap, on the stored inner action; needs theta_estimator=model)",
+        "joint",
+        "theta's objective: joint (Eq. 9: Q(s, f_theta(e)) + alpha * gap, on the stored inner action; needs "
+        "theta_estimator=model) or paper (the gap alone, Algorithm 1 line 9, on re-inverted e)",
     )
     entropy: str = field_help(
-        "inner",
+        "applied",
         "entropy bookkeeping of the SAC part: inner (Theorem 5.1: log pi_i(e|s), alpha's target on H(pi_i)) or "
         "applied (Eq. 8: log pi(a|s) = log pi_i(e|s) - log|df/de|, alpha's target on H(pi))",
     )
@@ -45,8 +45,8 @@ class MNSEConfig(Section):
         if self.objective == "joint" and self.theta_estimator != "model":
             raise ConfigError(
                 f"{self.key('theta_estimator')}={self.theta_estimator!r} does not fit "
-                f"{self.key('objective')}='joint'; allowed: model (the joint objective's gap is pathwise through "
-                "the forward model)"
+                f"{self.key('objective')}='joint'; allowed: model (the joint objective's gap is "
+                f"pathwise through the forward model), or {self.key('objective')}=paper for the other estimators"
             )
         if not 0.0 <= self.slope_floor < 1.0:
             raise ConfigError(
