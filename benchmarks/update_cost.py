@@ -2,7 +2,7 @@
 
     python -m benchmarks.update_cost --out results/update_cost            # ant sizes, batch 256, 256x256
     python -m benchmarks.update_cost --algos sac,mnse,td3 --obs 17 --act 6 --out /tmp/c
-    python -m benchmarks.update_cost --algos sac,mnse,mnse+mnse.objective=joint+mnse.entropy=applied --time-reps 200
+    python -m benchmarks.update_cost --algos sac,mnse,mnse+mnse.objective=paper+mnse.entropy=inner --time-reps 200
 
 An entry `algo+key=value+...` is that algorithm with the TrainConfig overrides (labelled by the whole entry).
 
