@@ -27,6 +27,8 @@ def test_configurations_cover_the_grid():
     assert {"algo=sac", "oracle_map=true"} <= set(mnse_saturation.config_args("ant_u_sac_oracle", seeds=1, steps=10))
     joint = set(mnse_saturation.config_args("hopper_dz_mnse_joint", seeds=1, steps=10))
     assert {"env=hopper", "actuator=deadzone", "eap=0.2", "mnse.objective=joint", "mnse.entropy=applied"} <= joint
+    for name in ("hopper_dz_mnse", "ant_u_mnse_paper"):  # Algorithm 1 as the table's gap-only rows ran it
+        assert {"mnse.objective=paper", "mnse.entropy=inner"} <= set(mnse_saturation.config_args(name, 1, 10))
     for name in ("ant_u_sac_oracle", "hopper_dz_mnse_joint", "ant_y_mnse_frozen", "halfcheetah_y_mnse_joint_inner"):
         parse_args(mnse_saturation.config_args(name, seeds=1, steps=100_000))
 
