@@ -24,14 +24,15 @@ from pathlib import Path
 import numpy as np
 
 from experiments.compare_algos import header, train_and_summarize
+from mnse_jax.agents.mnse.config import ALGORITHM_1_KEYS
 from mnse_jax.host.metrics import read_metrics
 
 METHODS = {
     "sac": ["algo=sac"],
     "sac_oracle": ["algo=sac", "oracle_map=true"],  # the fixed map onto the effective range: the ceiling
-    # Algorithm 1's objective names its entropy too: the package's default bookkeeping is now `applied`.
-    "mnse": ["algo=mnse", "mnse.theta_estimator=model", "mnse.objective=paper", "mnse.entropy=inner"],  # the gap alone
-    "mnse_paper": ["algo=mnse", "mnse.theta_estimator=paper", "mnse.objective=paper", "mnse.entropy=inner"],  # Eq. 13
+    # Algorithm 1 names its objective and its entropy: the package's defaults are now joint and applied.
+    "mnse": ["algo=mnse", "mnse.theta_estimator=model", *ALGORITHM_1_KEYS],  # the gap alone
+    "mnse_paper": ["algo=mnse", "mnse.theta_estimator=paper", *ALGORITHM_1_KEYS],  # Eq. 13
     "mnse_joint": ["algo=mnse", "mnse.theta_estimator=model", "mnse.objective=joint", "mnse.entropy=applied"],
     "mnse_joint_inner": ["algo=mnse", "mnse.theta_estimator=model", "mnse.objective=joint", "mnse.entropy=inner"],
     "mnse_frozen": ["algo=mnse", "mnse.theta_lr=0"],  # theta stays the identity: must match SAC

@@ -17,7 +17,7 @@ from mnse_jax.agents.registry import ALGORITHMS
 from mnse_jax.agents.td3.config import TD3Config
 from mnse_jax.config import SECTIONS, ConfigError, TrainConfig
 from mnse_jax.config.cli import parse_args
-from mnse_jax.config.files import load_saved_config, save_config
+from mnse_jax.config.files import config_from_yaml, load_saved_config, save_config
 from mnse_jax.core.types import Transition
 
 DATA = Path(__file__).resolve().parent / "data"
@@ -177,3 +177,20 @@ def test_a_run_saved_before_the_objective_keys_resumes_with_the_paper_objective(
     saved["mnse"]["theta_estimator"], saved["mnse"]["entropy"] = "model", "applied"
     path.write_text(yaml.safe_dump(saved))
     assert (load_saved_config(run_dir).mnse.objective, load_saved_config(run_dir).mnse.entropy) == ("paper", "applied")
+
+
+def test_a_policy_config_saved_before_the_objective_keys_reads_with_the_paper_objective(tmp_path):
+    """A policy file's config text (`config_from_yaml`) gets the former defaults as resume does; named keys win."""
+    path = tmp_path / "config.yaml"
+    save_config(TrainConfig.from_preset("smoke", algo="mnse", **{"mnse.theta_lr": 1e-3}), path)
+    saved = yaml.safe_load(path.read_text())
+    assert config_from_yaml(path.read_text(), "policy config").mnse.objective == "joint"  # as saved
+    del saved["mnse"]["objective"], saved["mnse"]["entropy"]
+    config = config_from_yaml(yaml.safe_dump(saved), "policy config")
+    assert (config.mnse.objective, config.mnse.entropy, config.mnse.theta_lr) == ("paper", "inner", 1e-3)
+    saved["mnse"]["entropy"] = "applied"
+    assert config_from_yaml(yaml.safe_dump(saved), "policy config").mnse.entropy == "applied"
+    with pytest.raises(ConfigError, match="policy config: is not a mapping"):
+        config_from_yaml("- 1\n- 2\n", "policy config")
+    with pytest.raises(ConfigError, match="policy config: does not read as YAML"):
+        config_from_yaml("a: [1, 2\n", "policy config")

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from mnse_jax.agents.mnse.config import ALGORITHM_1_KEYS
 from mnse_jax.envs.registry import ENVS
 
 FIG4_EAPS = (1.0, 0.6, 0.4, 0.2, 0.1)
@@ -23,7 +24,7 @@ SELECT_SEED = 100  # coefficients are chosen on seeds 100, 101, ...: never the r
 PRESET = {"sac": "fast", "mnse": "fast", "td3": "fast", "noveld": "fast", "minred": "fast", "ppo": "ppo_mjx"}
 # The figures measure the paper's method: MNSE with Algorithm 1's objective, not this package's default (the joint
 # objective; docs/mnse.md, section 7).
-ALGO_KEYS = {"mnse": ("mnse.objective=paper", "mnse.entropy=inner")}
+ALGO_KEYS = {"mnse": ALGORITHM_1_KEYS}
 PPO_OWN_STEPS = 20_000_000  # Figure 4's PPO at its own budget, reported separately (name "ppo_own")
 
 # Device-time model (one H200; docs/performance.md, results.md, ppo.md: ant, fast / ppo_mjx presets): env steps/s

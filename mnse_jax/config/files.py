@@ -16,6 +16,7 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from mnse_jax.agents import registry as algorithms
+from mnse_jax.agents.mnse.config import ALGORITHM_1
 from mnse_jax.agents.registry import SECTIONS, section_fields
 from mnse_jax.config.checks import ConfigError
 from mnse_jax.config.train_config import TOP_FIELDS, TrainConfig, as_dict, build
@@ -28,7 +29,7 @@ RESUMABLE = frozenset(
 )
 # Section keys whose default changed: a saved section without the key ran with the old value, so resume fills that
 # in (the new default would silently change what a resumed run computes).
-FORMER_DEFAULTS = {"mnse": {"objective": "paper", "entropy": "inner"}}
+FORMER_DEFAULTS = {"mnse": ALGORITHM_1}
 
 
 def schema() -> DictConfig:
@@ -82,14 +83,17 @@ def saved_values(run_dir: str | Path) -> dict[str, Any]:
     return saved
 
 
+def with_former_defaults(saved: Any) -> Any:
+    """Saved values with FORMER_DEFAULTS filled in where a saved section lacks the key (the run used the old value)."""
+    if not isinstance(saved, dict):
+        return saved
+    return saved | {n: f | saved[n] for n, f in FORMER_DEFAULTS.items() if isinstance(saved.get(n), dict)}
+
+
 def load_saved_config(run_dir: str | Path) -> TrainConfig:
     """The validated configuration of a run directory (its `config.yaml`); a section written before one of its keys
     existed gets that key's former default (FORMER_DEFAULTS)."""
-    saved = saved_values(run_dir)
-    for name, former in FORMER_DEFAULTS.items():
-        if isinstance(saved.get(name), dict):
-            saved[name] = former | saved[name]
-    cfg = merge(schema(), saved, f"resume={str(run_dir)!r}")
+    cfg = merge(schema(), with_former_defaults(saved_values(run_dir)), f"resume={str(run_dir)!r}")
     try:
         return build(values_of(cfg))
     except ConfigError as err:
@@ -97,8 +101,15 @@ def load_saved_config(run_dir: str | Path) -> TrainConfig:
 
 
 def config_from_yaml(text: str, what: str) -> TrainConfig:
-    """A validated `TrainConfig` from YAML text as `save_config` writes it (`what` prefixes a type error)."""
-    return build(values_of(merge(schema(), OmegaConf.create(text), what)))
+    """A validated `TrainConfig` from YAML text as `save_config` writes it (`what` prefixes a type error); former
+    defaults are filled in as on resume."""
+    try:
+        saved = OmegaConf.to_container(OmegaConf.create(text))
+    except (yaml.YAMLError, OmegaConfBaseException) as err:
+        raise ConfigError(f"{what}: does not read as YAML ({str(err).strip().splitlines()[0][:160]})") from None
+    if not isinstance(saved, dict):
+        raise ConfigError(f"{what}: is not a mapping of keys to values, as {CONFIG_FILE} is")
+    return build(values_of(merge(schema(), with_former_defaults(saved), what)))
 
 
 def save_config(config: TrainConfig, path: str | Path) -> None:

@@ -6,6 +6,11 @@ from dataclasses import dataclass
 
 from mnse_jax.config.checks import ConfigError, Section, allowed, field_help, widths
 
+# Algorithm 1 as the paper writes it: theta on the gap alone (line 9), SAC's entropy on the inner policy (Theorem
+# 5.1). The section's defaults were these before the joint objective became the default (docs/mnse.md, section 7).
+ALGORITHM_1 = {"objective": "paper", "entropy": "inner"}
+ALGORITHM_1_KEYS = tuple(f"mnse.{k}={v}" for k, v in ALGORITHM_1.items())  # as `key=value` overrides
+
 
 @dataclass(frozen=True)
 class MNSEConfig(Section):
