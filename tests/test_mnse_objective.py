@@ -296,3 +296,51 @@ def test_objective_and_entropy_keys_are_validated() -> None:
         TrainConfig.from_preset("smoke", algo="mnse", **{"mnse.objective": "joint", "mnse.theta_estimator": "paper"})
     with pytest.raises(ConfigError, match=re.escape("mnse.theta_lr=-1.0 is out of range; allowed: >= 0")):
         TrainConfig.from_preset("smoke", algo="mnse", **{"mnse.theta_lr": -1.0})
+
+
+@pytest.mark.parametrize("keys", [{}, {"mnse.entropy": "inner"}, {"mnse.objective": "paper"}], ids=str)
+def test_frozen_identity_map_gives_sacs_update_on_the_same_state_batch_and_key(keys: dict) -> None:
+    """With theta_lr=0 the MNSE update's SAC part is SAC's update (state, batch and key alike) and theta stays the
+    identity, so `mnse_frozen` differs from SAC only in its random streams: the init key is split for p_inv and the
+    joint objective draws its policy sample from the update key first. Three updates, so Adam's moments count too."""
+    import chex
+
+    from mnse_jax.agents.mnse.agent import make_agent as make_mnse
+    from mnse_jax.agents.sac.agent import make_agent as make_sac
+    from mnse_jax.config import TrainConfig
+    from mnse_jax.core.types import Transition
+
+    common = dict(env="onestep", hidden=(16,))
+    mnse_config = TrainConfig.from_preset(
+        "smoke", algo="mnse", **common, **{"mnse.theta_lr": 0.0, "mnse.inverse_hidden": [16], **keys}
+    )
+    sac_config = TrainConfig.from_preset("smoke", algo="sac", **common)
+    assert mnse_config.sac == sac_config.sac and mnse_config.replace(algo="sac", mnse=sac_config.mnse) == sac_config
+    mnse_agent, sac_agent = make_mnse(mnse_config, 3, 2), make_sac(sac_config, 3, 2)
+    mnse_state = mnse_agent.init(jax.random.PRNGKey(0))
+    sac_state = mnse_state.sac
+    theta0 = mnse_state.theta
+    rng = np.random.default_rng(1)
+    obs = jnp.asarray(rng.normal(size=(32, 3)), jnp.float32)
+    key = jax.random.PRNGKey(5)
+    a_mnse, _ = mnse_agent.act(mnse_state, obs, key)
+    np.testing.assert_allclose(a_mnse, sac_agent.act(sac_state, obs, key)[0], atol=1e-6)  # f = identity
+    mnse_random, sac_random = mnse_agent.random_act(mnse_state, key, 4)[0], sac_agent.random_act(sac_state, key, 4)[0]
+    np.testing.assert_allclose(mnse_random, sac_random, atol=1e-6)  # the identity map rounds in the last bit
+    mnse_update, sac_update = jax.jit(mnse_agent.update), jax.jit(sac_agent.update)
+    joint = mnse_config.mnse.objective == "joint"
+    for i in range(3):
+        e = jnp.asarray(rng.uniform(-0.9, 0.9, size=(32, 2)), jnp.float32)
+        batch = Transition(
+            obs=jnp.asarray(rng.normal(size=(32, 3)), jnp.float32),
+            action=e,  # what the identity map applied
+            reward=jnp.asarray(rng.normal(size=32), jnp.float32),
+            discount=jnp.ones(32),
+            next_obs=jnp.asarray(rng.normal(size=(32, 3)), jnp.float32),
+            extras={"e": e},
+        )
+        key = jax.random.PRNGKey(10 + i)
+        mnse_state, _ = mnse_update(mnse_state, batch, key)
+        sac_state, _ = sac_update(sac_state, batch, jax.random.split(key)[1] if joint else key)
+        np.testing.assert_array_equal(mnse_state.theta, theta0)
+        chex.assert_trees_all_close(mnse_state.sac, sac_state, rtol=1e-5, atol=1e-6)
