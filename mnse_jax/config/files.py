@@ -8,6 +8,7 @@ path as every other configuration: OmegaConf type-checks the YAML against `Train
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -65,28 +66,30 @@ def values_of(cfg: DictConfig) -> dict[str, Any]:
     return out
 
 
+def read_mapping(source: Callable[[], str], what: str, allowed: str = "") -> dict[str, Any]:
+    """The YAML text that `source()` gives as a plain mapping; a one-line ConfigError starting with `what` (and
+    ending with `allowed`) when it cannot be read, does not parse, or is not a mapping."""
+    try:
+        saved = OmegaConf.to_container(OmegaConf.create(source()))
+    except (yaml.YAMLError, UnicodeDecodeError, OSError, OmegaConfBaseException) as err:
+        first = (str(err).strip().splitlines() or [type(err).__name__])[0][:160]
+        raise ConfigError(f"{what} does not read as YAML ({first}){allowed}") from None
+    if not isinstance(saved, dict):
+        raise ConfigError(f"{what} is not a mapping of keys to values")
+    return saved
+
+
 def saved_values(run_dir: str | Path) -> dict[str, Any]:
     """A run directory's `config.yaml` as a mapping, not yet type-checked or validated."""
     path = Path(run_dir) / CONFIG_FILE
     if not path.is_file():
         raise FileNotFoundError(f"resume={str(run_dir)!r} has no {CONFIG_FILE}; allowed: a run directory")
-    try:
-        saved = OmegaConf.to_container(OmegaConf.load(path))
-    except (yaml.YAMLError, UnicodeDecodeError, OSError, OmegaConfBaseException) as err:
-        first = (str(err).strip().splitlines() or [type(err).__name__])[0][:160]
-        raise ConfigError(
-            f"resume={str(run_dir)!r}: its {CONFIG_FILE} does not read as YAML ({first}); allowed: the file as the "
-            "run wrote it (the checkpoints are unchanged), or a new run_dir"
-        ) from None
-    if not isinstance(saved, dict):
-        raise ConfigError(f"resume={str(run_dir)!r}: its {CONFIG_FILE} is not a mapping of keys to values")
-    return saved
+    allowed = "; allowed: the file as the run wrote it (the checkpoints are unchanged), or a new run_dir"
+    return read_mapping(path.read_text, f"resume={str(run_dir)!r}: its {CONFIG_FILE}", allowed)
 
 
-def with_former_defaults(saved: Any) -> Any:
+def with_former_defaults(saved: dict[str, Any]) -> dict[str, Any]:
     """Saved values with FORMER_DEFAULTS filled in where a saved section lacks the key (the run used the old value)."""
-    if not isinstance(saved, dict):
-        return saved
     return saved | {n: f | saved[n] for n, f in FORMER_DEFAULTS.items() if isinstance(saved.get(n), dict)}
 
 
@@ -103,12 +106,7 @@ def load_saved_config(run_dir: str | Path) -> TrainConfig:
 def config_from_yaml(text: str, what: str) -> TrainConfig:
     """A validated `TrainConfig` from YAML text as `save_config` writes it (`what` prefixes a type error); former
     defaults are filled in as on resume."""
-    try:
-        saved = OmegaConf.to_container(OmegaConf.create(text))
-    except (yaml.YAMLError, OmegaConfBaseException) as err:
-        raise ConfigError(f"{what}: does not read as YAML ({str(err).strip().splitlines()[0][:160]})") from None
-    if not isinstance(saved, dict):
-        raise ConfigError(f"{what}: is not a mapping of keys to values, as {CONFIG_FILE} is")
+    saved = read_mapping(lambda: text, f"{what}:")
     return build(values_of(merge(schema(), with_former_defaults(saved), what)))
 
 
