@@ -6,8 +6,8 @@
 Configurations `<setting>_<method>`: settings ant_y, ant_u, halfcheetah_y (saturation at eap 0.4, the control cost on
 y or u) and hopper_dz (dead zone at eap 0.2, table 2); methods sac, sac_oracle (SAC through the fixed map onto the
 actuator's effective range), mnse (the gap alone through the forward model), mnse_paper (Eq. 13), mnse_joint
-(Eq. 9: theta on Q + alpha * gap, applied-action entropy), mnse_joint_inner (the same, inner-policy entropy) and
-mnse_frozen (theta held at the identity). Each call trains one configuration into `--out/<config>/` (metrics.jsonl
+(Eq. 9: theta on Q + alpha * gap, applied-action entropy), mnse_joint_inner (the same, inner-policy entropy), mnse_q
+(the joint objective with gap weight 0: theta on Q alone) and mnse_frozen (theta held at the identity). Each call trains one configuration into `--out/<config>/` (metrics.jsonl
 streams chunk by chunk, so a killed job keeps its finished chunks) and merges its summary into `--out/summary.json`:
 final evaluation returns per seed with a 95 % bootstrap interval, evaluation episode lengths, the redundant share of
 applied actions, the slope range of the map (MNSE), alpha, the entropies, q_mean (training, last chunk) and the kNN
@@ -34,6 +34,13 @@ METHODS = {
     "mnse": ["algo=mnse", "mnse.theta_estimator=model", *ALGORITHM_1_KEYS],  # the gap alone
     "mnse_paper": ["algo=mnse", "mnse.theta_estimator=paper", *ALGORITHM_1_KEYS],  # Eq. 13
     "mnse_joint": ["algo=mnse", "mnse.theta_estimator=model", "mnse.objective=joint", "mnse.entropy=applied"],
+    "mnse_q": [
+        "algo=mnse",
+        "mnse.theta_estimator=model",
+        "mnse.objective=joint",
+        "mnse.entropy=applied",
+        "mnse.gap_weight=0",
+    ],  # theta on Q alone: the control for next-state entropy
     "mnse_joint_inner": ["algo=mnse", "mnse.theta_estimator=model", "mnse.objective=joint", "mnse.entropy=inner"],
     "mnse_frozen": ["algo=mnse", "mnse.theta_lr=0"],  # theta stays the identity: must match SAC
 }
@@ -85,6 +92,9 @@ def extra_metrics(run_dir: Path) -> dict:
         "entropy",
         "applied_entropy",
         "q_mean",
+        "theta_grad_q_norm",
+        "theta_grad_gap_norm",
+        "theta_grad_cosine",
     )
     out = {key: last(key) for key in keys}
     lengths = out["eval/episode_length"]

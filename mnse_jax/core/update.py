@@ -23,10 +23,17 @@ def gradient_update(
 
     def step(params: PyTree, opt_state: PyTree, *args: Any) -> tuple[PyTree, PyTree, jax.Array, PyTree]:
         (loss, aux), grads = grad_fn(params, *args)
-        updates, opt_state = optimizer.update(grads, opt_state, params)
-        return optax.apply_updates(params, updates), opt_state, loss, aux
+        return (*apply_gradient(optimizer, params, opt_state, grads), loss, aux)
 
     return step
+
+
+def apply_gradient(
+    optimizer: optax.GradientTransformation, params: PyTree, opt_state: PyTree, grads: PyTree
+) -> tuple[PyTree, PyTree]:
+    """One optimizer step along `grads` (of a loss to descend): (new_params, new_opt_state)."""
+    updates, opt_state = optimizer.update(grads, opt_state, params)
+    return optax.apply_updates(params, updates), opt_state
 
 
 def polyak(target: PyTree, online: PyTree, tau: float) -> PyTree:

@@ -7,8 +7,9 @@ Each update step, on one minibatch (Algorithm 1, lines 8-10):
    action the policy sampled (Algorithm 1, line 6), so that theta cannot gain by re-binning the same a_t;
 2. one step of theta with the updated p_inv. `paper`: the gap term alone, along `mnse.theta_estimator` (`model`:
    pathwise through a learned forward model g(s, a), fit by MSE on the same minibatch first; `paper`: Eq. 13;
-   `score`: the full score function). `joint`: Eq. 9, Q(s, f_theta(e)) + alpha * gap, pathwise through the critic
-   and through g (`losses.mnse.joint_theta_loss`);
+   `score`: the full score function). `joint`: Eq. 9, Q(s, f_theta(e)) + w * alpha * gap (w =
+   `mnse.gap_weight`; 0: theta on Q alone, a control), pathwise through the critic and through g
+   (`losses.joint_theta_gradient`);
 3. one SAC step of the inner policy with the new theta held fixed: the critic is on the environment action a
    (whose meaning does not change when theta moves), the actor is reparameterized through f_theta. The entropy
    term is the inner policy's log pi_i(e|s) (`mnse.entropy=inner`, Theorem 5.1) or the applied action's
@@ -30,7 +31,8 @@ from mnse_jax.agents.mnse import action_map, inverse_dynamics
 from mnse_jax.agents.mnse.forward_model import ForwardModel, model_loss
 from mnse_jax.agents.mnse.losses import (
     inverse_dynamics_loss,
-    joint_theta_loss,
+    joint_theta_gradient,
+    joint_theta_terms,
     pathwise_theta_loss,
     residual_next_state,
     theta_loss,
@@ -39,7 +41,7 @@ from mnse_jax.agents.sac.agent import SACState, make_sac_parts
 from mnse_jax.config import TrainConfig
 from mnse_jax.core.networks import ACTIVATIONS, log_prob, mode
 from mnse_jax.core.types import Agent, Metrics, PyTree, Transition
-from mnse_jax.core.update import gradient_update
+from mnse_jax.core.update import apply_gradient, gradient_update
 
 
 @struct.dataclass
@@ -120,10 +122,16 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         log_pinv_of_action = log_pinv_through_model(e, batch, inverse, model)
         return pathwise_theta_loss(theta, e, log_pinv_of_action, slope_floor=floor), {}
 
-    def joint_th_loss(
-        theta: jax.Array, e_policy: jax.Array, batch: Transition, sac_state: SACState, inverse: PyTree, model: PyTree
-    ) -> tuple[jax.Array, Metrics]:
-        """Eq. 9 for theta: Q through the map on the policy's sample, alpha * gap on the stored inner action."""
+    def joint_th_step(
+        theta: jax.Array,
+        theta_opt: PyTree,
+        e_policy: jax.Array,
+        batch: Transition,
+        sac_state: SACState,
+        inverse: PyTree,
+        model: PyTree,
+    ) -> tuple[jax.Array, PyTree, Metrics]:
+        """Eq. 9 for theta: Q through the map on the policy's sample, w * alpha * gap on the stored inner action."""
         q_params = jax.lax.stop_gradient(sac_state.q)
         e_stored = batch.extras["e"]
 
@@ -131,12 +139,14 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
             return jnp.min(sac.q_net.apply(q_params, batch.obs, a), axis=0)  # (B,)
 
         log_pinv_of_action = log_pinv_through_model(e_stored, batch, inverse, model)
+        terms = lambda th: joint_theta_terms(th, e_policy, q_of_action, e_stored, log_pinv_of_action, floor)
         alpha = jnp.exp(sac_state.log_alpha)
-        return joint_theta_loss(theta, e_policy, q_of_action, e_stored, log_pinv_of_action, alpha, floor)
+        grad, metrics = joint_theta_gradient(terms, theta, alpha, config.mnse.gap_weight)
+        return (*apply_gradient(theta_tx, theta, theta_opt, grad), metrics)
 
     joint = config.mnse.objective == "joint"
     applied = config.mnse.entropy == "applied"
-    theta_step = gradient_update(joint_th_loss if joint else model_th_loss if use_model else th_loss, theta_tx)
+    theta_step = joint_th_step if joint else gradient_update(model_th_loss if use_model else th_loss, theta_tx)
 
     def init(key: jax.Array) -> MNSEState:
         sac_key, inverse_key = jax.random.split(key)
@@ -185,7 +195,7 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         if joint:
             theta_key, key = jax.random.split(key)
             e_policy, _ = sac.sample(state.sac.policy, batch.obs, theta_key)  # (B, A), the actor's kind of sample
-            theta, theta_opt, _, theta_metrics = theta_step(
+            theta, theta_opt, theta_metrics = theta_step(
                 state.theta, state.theta_opt, e_policy, batch, state.sac, inverse, model
             )
         elif use_model:

@@ -37,6 +37,11 @@ class MNSEConfig(Section):
         "theta's objective: joint (Eq. 9: Q(s, f_theta(e)) + alpha * gap, on the stored inner action; needs "
         "theta_estimator=model) or paper (the gap alone, Algorithm 1 line 9, on re-inverted e)",
     )
+    gap_weight: float = field_help(
+        1.0,
+        "w, the gap term's weight in theta's joint objective Q + w * alpha * gap: 1 = Eq. 9, 0 = theta on Q alone "
+        "(the control that asks whether next-state entropy matters); objective=joint only",
+    )
     entropy: str = field_help(
         "applied",
         "entropy bookkeeping of the SAC part: inner (Theorem 5.1: log pi_i(e|s), alpha's target on H(pi_i)) or "
@@ -52,6 +57,16 @@ class MNSEConfig(Section):
                 f"{self.key('theta_estimator')}={self.theta_estimator!r} does not fit "
                 f"{self.key('objective')}='joint'; allowed: model (the joint objective's gap is "
                 f"pathwise through the forward model), or {self.key('objective')}=paper for the other estimators"
+            )
+        if not 0.0 <= self.gap_weight <= 1e6:
+            raise ConfigError(
+                f"{self.key('gap_weight')}={self.gap_weight!r} is out of range; allowed: 0 <= value <= 1e6"
+            )
+        if self.gap_weight != 1.0 and self.objective != "joint":
+            raise ConfigError(
+                f"{self.key('gap_weight')}={self.gap_weight!r} does not fit {self.key('objective')}="
+                f"{self.objective!r}; allowed: 1 (the paper objective is the gap alone), or "
+                f"{self.key('objective')}=joint"
             )
         if not 0.0 <= self.slope_floor < 1.0:
             raise ConfigError(

@@ -108,6 +108,22 @@ def pathwise_theta_loss(
     return -_mean(log_pinv_of_action_fn(a), weights)
 
 
+def joint_theta_terms(
+    theta: jax.Array,
+    e_policy: jax.Array,
+    q_of_action_fn: Callable[[jax.Array], jax.Array],
+    e_stored: jax.Array,
+    log_pinv_of_action_fn: Callable[[jax.Array], jax.Array],
+    slope_floor: float = 0.0,
+) -> jax.Array:
+    """The two terms of Eq. 9 for theta, (2,): [mean Q(s, f_theta(e_policy)), mean log p_inv(e_stored | s,
+    s'(f_theta(e_stored)))]. Both are pathwise in theta with the inner actions held fixed (`joint_theta_loss`)."""
+    e_policy, e_stored = jax.lax.stop_gradient((e_policy, e_stored))
+    q = jnp.mean(q_of_action_fn(action_map.forward(theta, e_policy, slope_floor)))
+    gap = jnp.mean(log_pinv_of_action_fn(action_map.forward(theta, e_stored, slope_floor)))
+    return jnp.stack([q, gap])
+
+
 def joint_theta_loss(
     theta: jax.Array,
     e_policy: jax.Array,
@@ -116,8 +132,9 @@ def joint_theta_loss(
     log_pinv_of_action_fn: Callable[[jax.Array], jax.Array],
     alpha: jax.Array,
     slope_floor: float = 0.0,
+    gap_weight: float = 1.0,
 ) -> tuple[jax.Array, dict[str, jax.Array]]:
-    """Eq. 9 for theta: -(mean Q(s, f_theta(e_policy)) + alpha * mean log p_inv(e_stored | s, s'(f_theta(e_stored)))).
+    """Eq. 9 for theta: -(mean Q(s, f_theta(e_policy)) + w alpha mean log p_inv(e_stored | s, s'(f_theta(e_stored)))).
 
     Both terms are pathwise in theta with the inner actions held fixed, so theta moves the *applied* actions and
     never the bins of e: it cannot gain by re-binning the same applied actions (docs/mnse.md, section 7).
@@ -132,12 +149,39 @@ def joint_theta_loss(
       log_pinv_of_action_fn: a (B, act_dim) -> (B,) log p_inv(e_stored | s, s'(a)), differentiable in a (e.g. the
         residual next state of a learned forward model, `residual_next_state`).
       alpha: () SAC's temperature, the weight of the entropy term (stop_gradient is applied here).
+      gap_weight: w, the weight of the gap term (`mnse.gap_weight`): 1 is Eq. 9, 0 is theta on Q alone.
     Returns (loss, {"theta_q": mean Q term, "theta_gap": mean gap term}).
     """
-    e_policy, e_stored, alpha = jax.lax.stop_gradient((e_policy, e_stored, alpha))
-    q = jnp.mean(q_of_action_fn(action_map.forward(theta, e_policy, slope_floor)))
-    gap = jnp.mean(log_pinv_of_action_fn(action_map.forward(theta, e_stored, slope_floor)))
-    return -(q + alpha * gap), {"theta_q": q, "theta_gap": gap}
+    q, gap = joint_theta_terms(theta, e_policy, q_of_action_fn, e_stored, log_pinv_of_action_fn, slope_floor)
+    alpha = jax.lax.stop_gradient(alpha)
+    return -(q + gap_weight * alpha * gap), {"theta_q": q, "theta_gap": gap}
+
+
+def joint_theta_gradient(
+    terms_fn: Callable[[jax.Array], jax.Array], theta: jax.Array, alpha: jax.Array, gap_weight: float
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """The gradient of `joint_theta_loss` from its two terms' gradients, and what each term asks of theta.
+
+    ``terms_fn(theta) -> (2,)`` is `joint_theta_terms` with its data bound. One forward pass, one backward pass per
+    term; the loss gradient is -(g_q + w * alpha * g_gap). The diagnostics are those of the two directions whatever
+    w is (with w = 0 they say what the gap term would have asked): the norm of g_q, of alpha * g_gap, and their
+    cosine (0 where either is zero). Returns (grad (act_dim, N), metrics).
+    """
+    alpha = jax.lax.stop_gradient(alpha)
+    (q, gap), vjp = jax.vjp(terms_fn, theta)
+    g_q, g_gap = jax.vmap(vjp)(jnp.eye(2, dtype=q.dtype))[0]  # (act_dim, N) each
+    g_gap = alpha * g_gap
+    norm_q, norm_gap = jnp.linalg.norm(g_q), jnp.linalg.norm(g_gap)
+    denom = norm_q * norm_gap
+    cosine = jnp.where(denom > 0, jnp.sum(g_q * g_gap) / jnp.where(denom > 0, denom, 1.0), 0.0)
+    metrics = {
+        "theta_q": q,
+        "theta_gap": gap,
+        "theta_grad_q_norm": norm_q,
+        "theta_grad_gap_norm": norm_gap,  # alpha * d gap / d theta, before the weight w
+        "theta_grad_cosine": cosine,
+    }
+    return -(g_q + gap_weight * g_gap), metrics
 
 
 def residual_next_state(
