@@ -28,11 +28,10 @@ def _problem(seed: int = 0) -> tuple:
 @pytest.mark.parametrize("jit", [False, True], ids=["eager", "jit"])
 @pytest.mark.parametrize("weight", [0.0, 0.5, 1.0, 3.0])
 def test_joint_gradient_from_terms_equals_the_loss_gradient(weight: float, jit: bool) -> None:
-    """-(g_q + w alpha g_gap) from two VJPs equals jax.grad of the weighted joint loss."""
+    """-(g_q + w alpha g_gap) from the two terms equals jax.grad of the weighted joint loss."""
     theta, e_p, e_s, q_fn, l_fn = _problem()
     alpha = jnp.asarray(0.7)
-    terms = lambda th: mnse.joint_theta_terms(th, e_p, q_fn, e_s, l_fn, FLOOR)
-    step = lambda th: mnse.joint_theta_gradient(terms, th, alpha, weight)
+    step = lambda th: mnse.joint_theta_gradient(th, e_p, q_fn, e_s, l_fn, alpha, FLOOR, weight)
     grad, metrics = (jax.jit(step) if jit else step)(theta)
     loss = lambda th: mnse.joint_theta_loss(th, e_p, q_fn, e_s, l_fn, alpha, FLOOR, weight)[0]
     np.testing.assert_allclose(np.asarray(grad), np.asarray(jax.grad(loss)(theta)), rtol=1e-5, atol=1e-7)
@@ -49,8 +48,7 @@ def test_q_only_gradient_ignores_the_gap_and_diagnostics_match_explicit_gradient
     other = lambda a: -jnp.sum(jnp.cos(5.0 * a) ** 2, axis=-1)
     grads = {}
     for name, fn in (("sin", l_fn), ("cos", other)):
-        terms = lambda th, fn=fn: mnse.joint_theta_terms(th, e_p, q_fn, e_s, fn, FLOOR)
-        grads[name], metrics = mnse.joint_theta_gradient(terms, theta, alpha, 0.0)
+        grads[name], metrics = mnse.joint_theta_gradient(theta, e_p, q_fn, e_s, fn, alpha, FLOOR, 0.0)
         g_q = jax.grad(lambda th: jnp.mean(q_fn(mnse.action_map.forward(th, e_p, FLOOR))))(theta)
         g_gap = alpha * jax.grad(lambda th, fn=fn: jnp.mean(fn(mnse.action_map.forward(th, e_s, FLOOR))))(theta)
         np.testing.assert_allclose(float(metrics["theta_grad_q_norm"]), float(jnp.linalg.norm(g_q)), rtol=1e-5)
@@ -64,8 +62,7 @@ def test_q_only_gradient_ignores_the_gap_and_diagnostics_match_explicit_gradient
 def test_cosine_is_zero_when_a_term_has_no_gradient() -> None:
     theta, e_p, e_s, q_fn, _ = _problem(2)
     flat = lambda a: jnp.zeros(a.shape[0])
-    terms = lambda th: mnse.joint_theta_terms(th, e_p, q_fn, e_s, flat, FLOOR)
-    _, metrics = mnse.joint_theta_gradient(terms, theta, jnp.asarray(1.0), 1.0)
+    _, metrics = mnse.joint_theta_gradient(theta, e_p, q_fn, e_s, flat, jnp.asarray(1.0), FLOOR, 1.0)
     assert float(metrics["theta_grad_gap_norm"]) == 0.0
     assert float(metrics["theta_grad_cosine"]) == 0.0
 

@@ -32,7 +32,6 @@ from mnse_jax.agents.mnse.forward_model import ForwardModel, model_loss
 from mnse_jax.agents.mnse.losses import (
     inverse_dynamics_loss,
     joint_theta_gradient,
-    joint_theta_terms,
     pathwise_theta_loss,
     residual_next_state,
     theta_loss,
@@ -139,9 +138,10 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
             return jnp.min(sac.q_net.apply(q_params, batch.obs, a), axis=0)  # (B,)
 
         log_pinv_of_action = log_pinv_through_model(e_stored, batch, inverse, model)
-        terms = lambda th: joint_theta_terms(th, e_policy, q_of_action, e_stored, log_pinv_of_action, floor)
         alpha = jnp.exp(sac_state.log_alpha)
-        grad, metrics = joint_theta_gradient(terms, theta, alpha, config.mnse.gap_weight)
+        grad, metrics = joint_theta_gradient(
+            theta, e_policy, q_of_action, e_stored, log_pinv_of_action, alpha, floor, config.mnse.gap_weight
+        )
         return (*apply_gradient(theta_tx, theta, theta_opt, grad), metrics)
 
     joint = config.mnse.objective == "joint"

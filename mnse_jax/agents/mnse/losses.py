@@ -108,22 +108,6 @@ def pathwise_theta_loss(
     return -_mean(log_pinv_of_action_fn(a), weights)
 
 
-def joint_theta_terms(
-    theta: jax.Array,
-    e_policy: jax.Array,
-    q_of_action_fn: Callable[[jax.Array], jax.Array],
-    e_stored: jax.Array,
-    log_pinv_of_action_fn: Callable[[jax.Array], jax.Array],
-    slope_floor: float = 0.0,
-) -> jax.Array:
-    """The two terms of Eq. 9 for theta, (2,): [mean Q(s, f_theta(e_policy)), mean log p_inv(e_stored | s,
-    s'(f_theta(e_stored)))]. Both are pathwise in theta with the inner actions held fixed (`joint_theta_loss`)."""
-    e_policy, e_stored = jax.lax.stop_gradient((e_policy, e_stored))
-    q = jnp.mean(q_of_action_fn(action_map.forward(theta, e_policy, slope_floor)))
-    gap = jnp.mean(log_pinv_of_action_fn(action_map.forward(theta, e_stored, slope_floor)))
-    return jnp.stack([q, gap])
-
-
 def joint_theta_loss(
     theta: jax.Array,
     e_policy: jax.Array,
@@ -152,24 +136,48 @@ def joint_theta_loss(
       gap_weight: w, the weight of the gap term (`mnse.gap_weight`): 1 is Eq. 9, 0 is theta on Q alone.
     Returns (loss, {"theta_q": mean Q term, "theta_gap": mean gap term}).
     """
-    q, gap = joint_theta_terms(theta, e_policy, q_of_action_fn, e_stored, log_pinv_of_action_fn, slope_floor)
+    q_fn, gap_fn = _joint_terms(e_policy, q_of_action_fn, e_stored, log_pinv_of_action_fn, slope_floor)
+    q, gap = q_fn(theta), gap_fn(theta)
     alpha = jax.lax.stop_gradient(alpha)
     return -(q + gap_weight * alpha * gap), {"theta_q": q, "theta_gap": gap}
 
 
-def joint_theta_gradient(
-    terms_fn: Callable[[jax.Array], jax.Array], theta: jax.Array, alpha: jax.Array, gap_weight: float
-) -> tuple[jax.Array, dict[str, jax.Array]]:
-    """The gradient of `joint_theta_loss` from its two terms' gradients, and what each term asks of theta.
+def _joint_terms(
+    e_policy: jax.Array,
+    q_of_action_fn: Callable[[jax.Array], jax.Array],
+    e_stored: jax.Array,
+    log_pinv_of_action_fn: Callable[[jax.Array], jax.Array],
+    slope_floor: float,
+) -> tuple[Callable[[jax.Array], jax.Array], Callable[[jax.Array], jax.Array]]:
+    """The two terms of Eq. 9 as functions of theta: mean Q(s, f_theta(e_policy)) and mean log p_inv(e_stored | s,
+    s'(f_theta(e_stored))), with the inner actions held fixed."""
+    e_policy, e_stored = jax.lax.stop_gradient((e_policy, e_stored))
+    q_fn = lambda th: jnp.mean(q_of_action_fn(action_map.forward(th, e_policy, slope_floor)))
+    gap_fn = lambda th: jnp.mean(log_pinv_of_action_fn(action_map.forward(th, e_stored, slope_floor)))
+    return q_fn, gap_fn
 
-    ``terms_fn(theta) -> (2,)`` is `joint_theta_terms` with its data bound. One forward pass, one backward pass per
-    term; the loss gradient is -(g_q + w * alpha * g_gap). The diagnostics are those of the two directions whatever
+
+def joint_theta_gradient(
+    theta: jax.Array,
+    e_policy: jax.Array,
+    q_of_action_fn: Callable[[jax.Array], jax.Array],
+    e_stored: jax.Array,
+    log_pinv_of_action_fn: Callable[[jax.Array], jax.Array],
+    alpha: jax.Array,
+    slope_floor: float = 0.0,
+    gap_weight: float = 1.0,
+) -> tuple[jax.Array, dict[str, jax.Array]]:
+    """The gradient of `joint_theta_loss` (same arguments) from its two terms' gradients, and what each asks of theta.
+
+    Each term is differentiated on its own (they share no computation), so the step costs what the loss's gradient
+    costs; the loss gradient is -(g_q + w * alpha * g_gap). The diagnostics are those of the two directions whatever
     w is (with w = 0 they say what the gap term would have asked): the norm of g_q, of alpha * g_gap, and their
     cosine (0 where either is zero). Returns (grad (act_dim, N), metrics).
     """
+    q_fn, gap_fn = _joint_terms(e_policy, q_of_action_fn, e_stored, log_pinv_of_action_fn, slope_floor)
     alpha = jax.lax.stop_gradient(alpha)
-    (q, gap), vjp = jax.vjp(terms_fn, theta)
-    g_q, g_gap = jax.vmap(vjp)(jnp.eye(2, dtype=q.dtype))[0]  # (act_dim, N) each
+    q, g_q = jax.value_and_grad(q_fn)(theta)  # (act_dim, N)
+    gap, g_gap = jax.value_and_grad(gap_fn)(theta)
     g_gap = alpha * g_gap
     norm_q, norm_gap = jnp.linalg.norm(g_q), jnp.linalg.norm(g_gap)
     denom = norm_q * norm_gap
