@@ -8,6 +8,8 @@ RL at the Edge of the Statistical Precipice", NeurIPS 2021).
   tasks); a 1-D input is one task.
 - `aggregates`: IQM and mean with 95 % stratified bootstrap intervals per algorithm (`get_interval_estimates`).
 - `improvement`: the probability of improvement P(X > Y) of one algorithm over another, with its interval.
+- `difference`: IQM(X) - IQM(Y) and P(X > Y), each with its interval, from the same independent resamples of X's
+  and Y's runs (`rliable.library.StratifiedIndependentBootstrap` through `get_interval_estimates`).
 
 rliable 1.2.0's `StratifiedBootstrap` draws its indices from NumPy's global generator and ignores its
 `random_state`, so every function here seeds that generator with its `seed` for the call and restores its state
@@ -25,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-__all__ = ["aggregates", "bootstrap_ci", "improvement", "iqm", "summarize"]
+__all__ = ["aggregates", "bootstrap_ci", "difference", "improvement", "iqm", "summarize"]
 
 
 def _as_scores(x: Any) -> np.ndarray:
@@ -139,6 +141,29 @@ def improvement(x: Any, y: Any, *, reps: int = 2000, confidence: float = 0.95, s
         )
     lo, hi = np.ravel(np.asarray(interval["x,y"], dtype=np.float64))
     return {"p": float(point["x,y"]), "ci": [float(lo), float(hi)]}
+
+
+def difference(x: Any, y: Any, *, reps: int = 2000, confidence: float = 0.95, seed: int = 0) -> dict[str, Any]:
+    """IQM(x) - IQM(y) and P(X > Y) with their stratified percentile bootstrap intervals: each resample draws x's
+    runs and y's runs with replacement, independently and within each task, and both statistics are computed from
+    it, so the two intervals come from the same resamples."""
+    from rliable import library, metrics
+
+    pair = {"x,y": (_matrix(x), _matrix(y))}
+    both = lambda a, b: np.array(
+        [metrics.aggregate_iqm(a) - metrics.aggregate_iqm(b), metrics.probability_of_improvement(a, b)]
+    )
+    with _seeded(seed) as state:
+        point, interval = library.get_interval_estimates(
+            pair, both, reps=reps, confidence_interval_size=confidence, random_state=state
+        )
+    lo, hi = np.asarray(interval["x,y"], dtype=np.float64)  # (2 statistics,) each
+    return {
+        "iqm_difference": float(point["x,y"][0]),
+        "iqm_difference_ci": [float(lo[0]), float(hi[0])],
+        "p_improvement": float(point["x,y"][1]),
+        "p_improvement_ci": [float(lo[1]), float(hi[1])],
+    }
 
 
 def summarize(x: Any, *, n_resamples: int = 2000, confidence: float = 0.95, seed: int = 0) -> dict[str, float | int]:
