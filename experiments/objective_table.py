@@ -7,7 +7,8 @@ Each `label=DIR` is one method's run (K vmapped seeds). For every run the table 
 before `--at-steps` (per seed: the deterministic return, the episode length and the kNN next-state entropy) and the
 training row of that chunk (alpha, the entropy alpha targets, the applied action's entropy, the redundant share of
 applied actions, the map's slope range, q_mean). A run with a map that did not log the applied entropy (older runs)
-shows "-" there, never its inner entropy. Runs that stopped early or streamed only part of their chunks are
+shows "-" there, never its inner entropy. Each cell is the mean over seeds with [low, high] the range over seeds
+(the per-seed values are in the JSON). Runs that stopped early or streamed only part of their chunks are
 read as far as they got: the step actually used is a column, so a shorter run is never passed off as a longer one.
 Writes a markdown table (`--out`) and the same numbers as JSON beside it.
 """
@@ -48,16 +49,18 @@ def row_at(run_dir: Path, at_steps: int) -> dict[str, Any]:
 
 
 def _cell(values: list[float] | None, digits: int = 2) -> str:
+    """Mean [low, high], the range over seeds."""
     if values is None:
         return "-"
-    return f"{np.mean(values):.{digits}f} [{', '.join(f'{v:.{digits}f}' for v in values)}]"
+    return f"{np.mean(values):.{digits}f} [{min(values):.{digits}f}, {max(values):.{digits}f}]"
 
 
 def markdown(rows: dict[str, dict[str, Any]]) -> str:
-    """One line per method: mean [per seed] of each quantity."""
+    """One line per method: mean [range over seeds] of each quantity."""
     head = ["method", "env step", "eval return", "eval ep. length", "kNN H(S')", "alpha", "H applied"]
     head += ["saturated share", "slopes", "q_mean"]
-    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines = ["Mean over seeds; **[low, high] = the range over seeds**.", ""]
+    lines += ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for label, r in rows.items():
         slopes = "-" if r["slope_min"] is None else f"{min(r['slope_min']):.2f}-{max(r['slope_max']):.2f}"
         cells = [
