@@ -28,9 +28,9 @@ def write(result: dict[str, Any], table: str, out: Path | None) -> None:
 
     print(table, end="")
     if out is not None:
+        result = {"computed_by": provenance(), **result}  # before writing, so the outputs do not count as dirty
         out.parent.mkdir(parents=True, exist_ok=True)
         out.write_text(table)
-        result = {"computed_by": provenance(), **result}
         out.with_suffix(".json").write_text(json.dumps(result, indent=2))
 
 
