@@ -16,11 +16,12 @@ ROOT = Path(__file__).resolve().parents[1]  # where `python -m experiments.x` fi
 
 
 def test_configurations_cover_the_grid():
-    """Four settings (ant y/u, halfcheetah y, hopper's dead zone) x seven methods, each with its own keys; every
+    """Four settings (ant y/u, halfcheetah y, hopper's dead zone) x the methods, each with its own keys; every
     configuration's keys build a valid TrainConfig."""
     from mnse_jax.config.cli import parse_args
 
-    assert len(mnse_saturation.CONFIGS) == 4 * 7
+    assert len(mnse_saturation.CONFIGS) == 4 * len(mnse_saturation.METHODS)
+    assert set(mnse_saturation.TABLE_METHODS) - {"sac_noise"} <= set(mnse_saturation.METHODS)
     args = mnse_saturation.config_args("ant_u_mnse_paper", seeds=5, steps=1_000_000)
     assert {"env=ant", "eap=0.4", "ctrl_cost_on=u", "seeds=5", "mnse.theta_estimator=paper"} <= set(args)
     assert "ctrl_cost_on=y" in mnse_saturation.config_args("halfcheetah_y_sac", seeds=1, steps=10)
@@ -76,7 +77,69 @@ def test_objective_table_reads_runs_at_a_common_step(tmp_path):
     assert rows["sac"]["applied_entropy"] == rows["sac"]["entropy"] and rows["sac"]["slope_min"] is None
     assert min(rows["mnse"]["slope_min"]) < 0.2 < 5 < max(rows["mnse"]["slope_max"])
     assert rows["mnse"]["applied_entropy"] is None  # the pilot's MNSE predates the metric: not its inner entropy
-    assert out.read_text().count("\n") == 4 and json.loads(out.with_suffix(".json").read_text())["at_steps"] == 170000
+    table = out.read_text()
+    assert table.count("\n") == 6 and json.loads(out.with_suffix(".json").read_text())["at_steps"] == 170000
+    assert "[low, high] = the range over seeds" in table and "| sac | 161792 | 74.8 [71.8, 77.8] |" in table
     cmd = [sys.executable, "-m", "experiments.objective_table", "--at-steps", "10", f"sac={pilot / 'ant_u_sac'}"]
     proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 2 and "no evaluation at or before env step 10" in proc.stderr
+
+
+def fake_run(run_dir: Path, seeds: int, steps: list[int], shift: float) -> None:
+    """A run folder whose metrics.jsonl has a training row and an evaluation (returns base + shift) per step."""
+    run_dir.mkdir(parents=True)
+    base = np.linspace(100.0, 130.0, seeds)
+    with (run_dir / "metrics.jsonl").open("w") as f:
+        for i, step in enumerate(steps):
+            f.write(json.dumps({"env_steps": step - 1, "alpha": [0.1] * seeds, "entropy": [-8.0] * seeds}) + "\n")
+            ret = (base + shift + 10 * i).tolist()
+            f.write(json.dumps({"env_steps": step, "eval/episode_return": ret}) + "\n")
+
+
+def test_table_plan_lists_runs_times_and_skips(tmp_path, monkeypatch, capsys):
+    """--plan trains nothing: every method of the table with its folder, status and estimated times (GPU from the
+    recorded 16-seed, 1M-step H200 runs, linear in seeds x steps); a complete folder is marked so and left out of
+    the total; a method METHODS lacks is skipped with a note."""
+    monkeypatch.delitem(mnse_saturation.METHODS, "sac_noise", raising=False)
+    fake_run(tmp_path / "ant_u_sac", seeds=16, steps=[500_000, 1_000_000, 1_001_088], shift=0.0)
+    fake_run(tmp_path / "ant_u_mnse", seeds=16, steps=[500_000], shift=0.0)  # stopped early: to run again
+    mnse_saturation.main(["--table", "ant_u", "--plan", "--out", str(tmp_path)])
+    lines = {line.split()[0]: line for line in capsys.readouterr().out.splitlines() if line.strip()}
+    assert "complete" in lines["sac"] and "ant_u_sac " in lines["sac"] and "5 min" in lines["sac"]  # 298 s
+    assert "to run" in lines["mnse"] and "to run" in lines["mnse_q"] and "7 min" in lines["mnse_joint"]  # 417 s
+    assert "skipped: METHODS has no 'sac_noise'" in lines["sac_noise"]
+    assert mnse_saturation.estimate_s("sac_oracle", "gpu", 16, 1_000_000) == 298.0
+    assert mnse_saturation.estimate_s("mnse_q", "gpu", 8, 500_000) == pytest.approx(417.0 / 4)
+    assert mnse_saturation.estimate_s("sac", "cpu", 2, 202_240) == pytest.approx(30.4 * 60)
+    five_mnse = 5 * 417.0  # mnse, mnse_joint, mnse_q, mnse_frozen and sac_oracle (298 s) are still to run
+    assert f"GPU ~{(five_mnse - 417.0 + 298.0) / 60:.0f} min" in lines["still"]
+    assert not any(p.name.endswith("_table.md") for p in tmp_path.iterdir())
+
+
+def test_table_from_complete_runs_writes_verdicts(tmp_path, monkeypatch, capsys):
+    """--table with every run folder complete trains nothing and writes the table: the diagnostics, each method's
+    endpoints and the planned comparisons' verdicts (a big shift beats, a copy is level); a missing run's
+    comparisons are listed as not compared."""
+    monkeypatch.delitem(mnse_saturation.METHODS, "sac_noise", raising=False)
+    monkeypatch.setattr(mnse_saturation, "TABLE_REPS", 200)
+    shifts = {"sac": 0.0, "sac_oracle": 900.0, "mnse": 0.0, "mnse_joint": 500.0, "mnse_q": 500.0, "mnse_frozen": 0.0}
+    for method, shift in shifts.items():
+        fake_run(tmp_path / f"ant_u_{method}", seeds=8, steps=[1000, 2000, 3000], shift=shift)
+    argv = ["--table", "ant_u", "--out", str(tmp_path), "--seeds", "8", "--steps", "3000", "--at-steps", "2000"]
+    mnse_saturation.main(argv)
+    out = capsys.readouterr().out
+    assert "sac: complete" in out and "skipped: METHODS has no 'sac_noise'" in out
+    result = json.loads((tmp_path / "ant_u_table.json").read_text())
+    words = {(r["a"], r["b"]): r["verdict"] for r in result["comparisons"] if r["endpoint"] == "at"}
+    assert words == {
+        ("mnse_joint", "sac"): "beats",
+        ("mnse_joint", "mnse_q"): "level",
+        ("mnse_joint", "mnse_frozen"): "beats",
+        ("mnse", "sac"): "level",
+        ("sac_oracle", "sac"): "beats",
+    }
+    assert result["family_size"] == 5 * 3 and result["skipped_comparisons"] == ["sac_noise:sac"]
+    assert all(r["steps_a"] == [2000] for r in result["comparisons"] if r["endpoint"] == "at")
+    table = (tmp_path / "ant_u_table.md").read_text()
+    assert "Not compared (a run is missing): sac_noise:sac." in table and "range over seeds" in table
+    assert result["diagnostics"]["sac"]["env_steps"] == 2000
