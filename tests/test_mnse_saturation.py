@@ -143,3 +143,24 @@ def test_table_from_complete_runs_writes_verdicts(tmp_path, monkeypatch, capsys)
     table = (tmp_path / "ant_u_table.md").read_text()
     assert "Not compared (a run is missing): sac_noise:sac." in table and "range over seeds" in table
     assert result["diagnostics"]["sac"]["env_steps"] == 2000
+
+
+@pytest.mark.slow
+def test_table_trains_the_missing_run_then_writes_the_table(tmp_path, monkeypatch, capsys):
+    """--table trains only the run whose folder is missing (pointmass in place of ant, with the table's keys) and
+    writes the table from it and the complete ones."""
+    monkeypatch.setattr(mnse_saturation, "TABLE_METHODS", ("sac", "mnse_joint"))
+    monkeypatch.setattr(mnse_saturation, "TABLE_COMPARISONS", (("mnse_joint", "sac"),))
+    monkeypatch.setattr(mnse_saturation, "TABLE_REPS", 200)
+    fake_run(tmp_path / "ant_u_mnse_joint", seeds=2, steps=[1000, 2000, 3000], shift=0.0)
+    argv = ["--table", "ant_u", "--out", str(tmp_path), "--env", "pointmass", "--seeds", "2", "--steps", "3000"]
+    argv += ["--at-steps", "2500", "learning_starts=1000", "num_envs=16", "log_every=1000", "eval_every=1000"]
+    argv += ["hidden=[32,32]", "eval_episodes=4", "nse_samples=16"]
+    mnse_saturation.main(argv)
+    assert "mnse_joint: complete" in capsys.readouterr().out
+    assert mnse_saturation.run_complete(tmp_path / "ant_u_sac", seeds=2, steps=3000)
+    config = (tmp_path / "ant_u_sac" / "config.yaml").read_text()
+    assert "seed: 100" in config and "ctrl_cost_on: u" in config  # the table's keys, then the overrides
+    result = json.loads((tmp_path / "ant_u_table.json").read_text())
+    assert [r["endpoint"] for r in result["comparisons"]] == ["last3", "all", "at"]
+    assert set(json.loads((tmp_path / "summary.json").read_text())["runs"]) == {"ant_u_sac"}

@@ -44,6 +44,8 @@ def test_endpoints_by_hand():
     assert cut["last3"]["values"] == [2.0, 20.0] and cut["at"]["steps"] == [30] and cut["all"]["values"] == [2.0, 20.0]
     with pytest.raises(ValueError, match="no evaluation at or before env step 5"):
         v.endpoints(steps, returns, at_steps=5)
+    with pytest.raises(ValueError, match="no evaluation at or before the horizon 5"):
+        v.endpoints(steps, returns, at_steps=100, horizon=5)
 
 
 def test_iqm_by_hand():

@@ -57,6 +57,8 @@ def endpoints(steps: np.ndarray, returns: np.ndarray, at_steps: int, horizon: in
     """Per-seed values (K,) of each endpoint from evaluations `steps` (E,) and `returns` (E, K), read up to
     `horizon` (default: all); with the env steps each one used."""
     keep = steps <= (steps[-1] if horizon is None else horizon)
+    if not keep.any():
+        raise ValueError(f"no evaluation at or before the horizon {horizon} (the first is at {int(steps[0])})")
     steps, returns = steps[keep], returns[keep]
     at = steps <= at_steps
     if not at.any():
