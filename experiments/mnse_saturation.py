@@ -145,6 +145,8 @@ def main(argv: list[str] | None = None) -> None:
     for option, value in (("--seeds", args.seeds), ("--steps", args.steps)):
         if value is not None and value < 1:
             parser.error(f"{option} {value}: allowed: a positive integer")
+    if args.table is not None and args.config is not None:
+        parser.error(f"--table {args.table} and --config {args.config}: allowed: one of them")
     if args.table is None:
         if args.plan:
             parser.error("--plan needs --table SETTING")

@@ -114,6 +114,14 @@ def test_table_plan_lists_runs_times_and_skips(tmp_path, monkeypatch, capsys):
     five_mnse = 5 * 417.0  # mnse, mnse_joint, mnse_q, mnse_frozen and sac_oracle (298 s) are still to run
     assert f"GPU ~{(five_mnse - 417.0 + 298.0) / 60:.0f} min" in lines["still"]
     assert not any(p.name.endswith("_table.md") for p in tmp_path.iterdir())
+    for bad, message in [
+        (["--table", "ant_u", "--config", "ant_u_sac"], "allowed: one of them"),
+        (["--plan"], "--plan needs --table SETTING"),
+        (["--table", "ant_u", "--plan", "--seeds", "0"], "--seeds 0: allowed: a positive integer"),
+    ]:
+        with pytest.raises(SystemExit) as exit_info:
+            mnse_saturation.main(bad)
+        assert exit_info.value.code == 2 and message in capsys.readouterr().err.splitlines()[-1]
 
 
 def test_table_from_complete_runs_writes_verdicts(tmp_path, monkeypatch, capsys):
