@@ -9,7 +9,11 @@ registry), `core` (networks, buffer, gradient step), `envs` (environments and ac
 the host loop), `host` (checkpoints, metrics, signals), `policy` (a trained policy, rollouts, video), `analysis`.
 """
 
-from mnse_jax.host.cpu_threads import limit_cpu_pool
+from mnse_jax.host.interrupt import install_for_commands
+
+install_for_commands()  # python -m mnse_jax.train / play: a signal during the imports below is one line, not lost
+
+from mnse_jax.host.cpu_threads import limit_cpu_pool  # noqa: E402
 
 limit_cpu_pool()  # before JAX starts its CPU backend: see mnse_jax/host/cpu_threads.py (a LAPACK deadlock on the CPU)
 

@@ -4,14 +4,20 @@ Loads the policy of the run's newest checkpoint that restores (parameters only: 
 run's own evaluation environment (actuator, EAP, time limit) from the reset keys of the run's last evaluation, and
 writes into `out` (default RUN_DIR/play): a video (MP4, or GIF without an encoder) rendered offscreen by MuJoCo (a
 2-D drawing for pointmass and onestep) with the step, the return so far and the actuator's saturated share beside
-it, a still frame (PNG), and an interactive HTML page. Exit statuses as the trainer's: 0 done, 2 bad input.
+it, a still frame (PNG), and an interactive HTML page. Exit statuses as the trainer's: 0 done, 2 bad input (an
+argument out of `BOUNDS`, an output folder that cannot be written), 4 a write that failed midway (disk full), 128 +
+the signal's number for SIGINT / SIGTERM / SIGHUP; each with one line on stderr, and the files of that play
+removed (the run directory is only read).
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import signal
 import sys
-from dataclasses import dataclass
+import warnings
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 # MuJoCo picks its OpenGL backend when it is imported: offscreen EGL (Mesa's software renderer on a machine without a
@@ -52,6 +58,11 @@ class PlayArgs:
 
 
 _INTS = ("seed", "episodes", "steps", "every", "width", "height", "step")
+FRAME_BYTES_MAX = 4 * 2**30  # the frames of a video are held in memory (RGB, one byte a channel)
+BOUNDS = {"seed": 2**32 - 1, "episodes": 4096, "steps": 2**31 - 1, "every": 2**31 - 1, "width": 4096, "height": 4096}
+BOUNDS["step"] = 2**31 - 1
+"""Upper bounds of the number arguments before the run is read; then `episodes` <= eval_episodes, `steps` <= the
+run's episode length and the frames within FRAME_BYTES_MAX (`check_run`)."""
 
 
 def parse(argv: list[str]) -> PlayArgs:
@@ -66,8 +77,9 @@ def parse(argv: list[str]) -> PlayArgs:
         elif not sep or key not in PlayArgs.__dataclass_fields__ or key == "run_dir":
             raise ConfigError(f"argument {arg!r} is not allowed; see --help for the keys")
         elif key in _INTS:
-            if not value.lstrip("-").isdigit() or (int(value) < (0 if key in ("seed", "step") else 1)):
-                raise ConfigError(f"{key}={value!r} is not allowed; allowed: a whole number >= 1 (seed, step: >= 0)")
+            low = 0 if key in ("seed", "step") else 1
+            if not value.lstrip("-").isdigit() or not low <= int(value) <= BOUNDS[key]:
+                raise ConfigError(f"{key}={value!r} is not allowed; allowed: a whole number in {low}..{BOUNDS[key]}")
             values[key] = int(value)
         elif key in ("html", "shadows"):
             if value not in ("true", "false"):
@@ -123,19 +135,122 @@ def play(args: PlayArgs) -> dict[str, Path]:
     return written
 
 
+def check_run(args: PlayArgs) -> None:
+    """ConfigError (one line) for arguments the run does not allow, before anything is loaded or rendered:
+    `episodes` beyond its evaluation's, `steps` beyond its episode length, frames beyond FRAME_BYTES_MAX."""
+    from mnse_jax.config.files import load_saved_config
+    from mnse_jax.policy.files import read_policy_file
+
+    if args.run_dir.is_file():
+        config = read_policy_file(args.run_dir)[0]
+    elif args.run_dir.is_dir():
+        try:
+            config = load_saved_config(args.run_dir)
+        except FileNotFoundError as err:
+            raise ConfigError(f"{str(args.run_dir)!r} is not a run directory ({err.strerror}: config.yaml)") from None
+    else:
+        raise ConfigError(f"{str(args.run_dir)!r} is not a run directory or a policy.msgpack file")
+    if args.episodes > config.eval_episodes:
+        raise ConfigError(f"episodes={args.episodes} is not allowed; allowed: 1..{config.eval_episodes}")
+    length = config.episode_length or 1
+    if args.steps is not None and args.steps > length:
+        raise ConfigError(f"steps={args.steps} is not allowed; allowed: 1..{length} (the run's episode length)")
+    frames = ((args.steps or length) // args.every + 2) * args.episodes
+    need = frames * (args.width + 200) * args.height * 3  # 200: the text panel beside each frame
+    if need > FRAME_BYTES_MAX:
+        raise ConfigError(
+            f"width={args.width} height={args.height} with {frames} frames needs {need / 2**30:.1f} GiB; allowed: "
+            f"<= {FRAME_BYTES_MAX / 2**30:.0f} GiB of frames (smaller frames, fewer steps or a larger every)"
+        )
+
+
+def out_dir(args: PlayArgs) -> Path:
+    """The output folder, created and tried with a write; ConfigError (one line) naming it if it cannot be."""
+    out = args.out or args.run_dir / "play"
+    if args.run_dir.is_file() and args.out is None:
+        out = args.run_dir.parent / "play"
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".play-write-test"
+        probe.write_bytes(b"")
+        probe.unlink()
+    except OSError as err:
+        raise ConfigError(
+            f"out={str(out)!r} cannot be written: {err.strerror or err}; allowed: a writable folder"
+        ) from None
+    return out
+
+
+def _files(folder: Path) -> dict[str, int]:
+    """{name: mtime in ns} of the files in `folder` (empty if it cannot be read)."""
+    try:
+        return {p.name: p.stat().st_mtime_ns for p in folder.iterdir() if p.is_file()}
+    except OSError:
+        return {}
+
+
+def remove_new(folder: Path, before: dict[str, int]) -> None:
+    """Remove the files of `folder` that are new or changed since `before` (what a failed play wrote)."""
+    for name, mtime in _files(folder).items():
+        if before.get(name) != mtime:
+            with contextlib.suppress(OSError):
+                (folder / name).unlink()
+
+
+def _quiet() -> None:
+    """Mute the warning that Python 3.12+ / JAX print when the video encoder starts its process (fork after
+    threads: the encoder runs no Python, so it cannot deadlock)."""
+    warnings.filterwarnings("ignore", message=r"os\.fork\(\) was called", category=RuntimeWarning)
+    warnings.filterwarnings("ignore", message=r"This process .* is multi-threaded, use of fork\(\)")
+
+
 def main(argv: list[str] | None = None) -> int:
-    """Parse, play, report; bad input is one line on stderr and exit status 2."""
+    """Parse, play, report; bad input is one line on stderr and exit status 2 (see the module doc)."""
+    from mnse_jax.host.hard_exit import cleanup_on_hard_exit
+    from mnse_jax.host.interrupt import exit_on_signals
+    from mnse_jax.training.failures import EXIT_FILE_SYSTEM, os_cause
+
     argv = sys.argv[1:] if argv is None else argv
     if any(a in ("-h", "--help", "help") for a in argv):
         print(USAGE)
         return 0
     try:
-        play(parse(argv))
+        args = parse(argv)
+        check_run(args)
+        out = out_dir(args)
     except (ConfigError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
+    before = _files(out)
+    previous = exit_on_signals(
+        lambda signum: f"interrupted: exiting now; the files this play wrote in {out} are removed"
+    )
+    _quiet()
+    try:
+        with cleanup_on_hard_exit(lambda: remove_new(out, before)):
+            play(args if args.out else replace(args, out=out))
+    except (ConfigError, FileNotFoundError) as err:
+        remove_new(out, before)
+        print(f"error: {err}", file=sys.stderr)
+        return 2
+    except OSError as err:
+        remove_new(out, before)
+        cause = os_cause(err) or (str(err), None)
+        where = f" ({cause[1]})" if cause[1] else ""
+        print(
+            f"error: writing out={str(out)!r} failed: {cause[0]}{where}; the files of this play are removed",
+            file=sys.stderr,
+        )
+        return EXIT_FILE_SYSTEM
+    finally:
+        for signum, handler in previous.items():
+            signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    status = main()
+    from mnse_jax.host.interrupt import exit_on_signals
+
+    exit_on_signals(lambda signum: "interrupted after playing: exiting now; every file is written")
+    sys.exit(status)

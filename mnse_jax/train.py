@@ -1,57 +1,44 @@
 """Command line: `python -m mnse_jax.train env=ant eap=0.4 algo=mnse seeds=3` (see `--help`).
 
 Exit statuses (docs/failures.md): 0 finished, 2 bad input, 3 diverged, 4 file-system failure during the run,
-5 stalled (the `stall_timeout_s` watchdog), 130 / 143 interrupted by SIGINT / SIGTERM (after its checkpoint; at once
-during start-up or on a second signal), 1 an unexpected error (a traceback).
+5 stalled (the `stall_timeout_s` watchdog), 130 / 143 / 129 interrupted by SIGINT / SIGTERM / SIGHUP (after its
+checkpoint; at once during start-up, after the run or on a second signal), 1 an unexpected error (a traceback).
 """
 
 from __future__ import annotations
 
 import signal
 import sys
-import threading
-from types import FrameType
-from typing import Any
 
 import numpy as np
 
 from mnse_jax.config import ConfigError
 from mnse_jax.config.cli import help_text, parse_args
-from mnse_jax.host.interrupt import Interrupted, signal_name
+from mnse_jax.host.interrupt import exit_on_signals
 
-
-def _early_signals() -> dict[int, Any]:
-    """Until `run` takes over (importing jax and brax, parsing): SIGINT / SIGTERM end the command in one line.
-
-    Returns the handlers replaced (none off the main thread), for `main` to restore."""
-
-    def handler(signum: int, frame: FrameType | None) -> None:
-        where = "interrupted during start-up (before the first chunk): exiting now; nothing was written"
-        raise Interrupted(signum, f"[{signal_name(signum)}] {where}")
-
-    if threading.current_thread() is not threading.main_thread():
-        return {}
-    return {signum: signal.signal(signum, handler) for signum in (signal.SIGINT, signal.SIGTERM)}
+STARTING = "interrupted during start-up (before the first chunk): exiting now; nothing was written"
+ENDED = "interrupted after the run ended: exiting now; every file of the run is written"
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Parse, train, report; every anticipated failure is one line on stderr and its exit status."""
+    """Parse, train, report; every anticipated failure is one line on stderr and its exit status.
+
+    Outside the run (importing, parsing, printing the result) a SIGINT / SIGTERM / SIGHUP ends the command at once
+    with one line and 128 + its number (`interrupt.exit_on_signals`)."""
     argv = sys.argv[1:] if argv is None else argv
     if any(a in ("-h", "--help", "help") for a in argv):
         print(help_text())
         return 0
-    previous = _early_signals()
+    phase = [STARTING]
+    previous = exit_on_signals(lambda signum: phase[0])
     try:
-        return _main(argv)
-    except Interrupted as err:
-        print(err, file=sys.stderr)
-        return 128 + err.signum
+        return _main(argv, phase)
     finally:
         for signum, handler in previous.items():
             signal.signal(signum, handler if handler is not None else signal.SIG_DFL)
 
 
-def _main(argv: list[str]) -> int:
+def _main(argv: list[str], phase: list[str]) -> int:
     try:
         config = parse_args(argv)
         from mnse_jax.training.failures import FileSystemFailure, RunFailure, interrupted_status, mute_write_noise
@@ -59,6 +46,7 @@ def _main(argv: list[str]) -> int:
 
         try:
             result = run(config, exit_on_signal=True)  # a signal before the first chunk: one line, exit at once
+            phase[0] = ENDED
         except RunFailure as err:
             if isinstance(err, FileSystemFailure):
                 mute_write_noise()  # the failed write's background tasks echo it until the process ends
@@ -85,4 +73,6 @@ def _main(argv: list[str]) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    status = main()
+    exit_on_signals(lambda signum: ENDED)  # through the interpreter's teardown too
+    sys.exit(status)

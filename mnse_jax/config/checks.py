@@ -59,6 +59,35 @@ def check_numbers(obj: Any, prefix: str = "", bounds: dict[str, int] | None = No
             raise ConfigError(f"{key}={shown!r} is out of range; allowed: an integer <= {limit}")
 
 
+def _value(obj: Any, key: str) -> Any:
+    for part in key.split("."):
+        obj = getattr(obj, part)
+    return obj
+
+
+def check_bounds(config: Any, bounds: dict[str, tuple[Any, str]], keys: tuple[str, ...] | None = None) -> None:
+    """ConfigError (one line) for the first key of `bounds` (all, or `keys`) whose value exceeds its upper bound.
+
+    A bound is a number or the name of another attribute of `config` (`buffer_capacity`); a list's largest entry
+    is compared; a key the configuration lacks, or a null value, is skipped.
+    """
+    for key, (limit, why) in bounds.items():
+        if keys is not None and key not in keys:
+            continue
+        try:
+            value = _value(config, key)
+        except AttributeError:
+            continue
+        values = [v for v in (value if isinstance(value, tuple | list) else (value,)) if v is not None]
+        bound = _value(config, limit) if isinstance(limit, str) else limit
+        if values and max(values) > bound:
+            shown = list(value) if isinstance(value, tuple) else value
+            named = (
+                f"{limit}={bound}" if isinstance(limit, str) else f"{bound:g}" if isinstance(bound, float) else bound
+            )
+            raise ConfigError(f"{key}={shown!r} is out of range; allowed: <= {named} ({why})")
+
+
 def widths(name: str, value: tuple[int, ...]) -> None:
     """ConfigError unless `value` is a non-empty list of positive layer widths."""
     if not value or any(int(h) <= 0 for h in value):

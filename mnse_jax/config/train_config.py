@@ -18,11 +18,44 @@ from typing import Any
 
 from mnse_jax.agents import registry as algorithms
 from mnse_jax.agents.registry import SECTIONS, section_fields
-from mnse_jax.config.checks import ConfigError, field_help
+from mnse_jax.config.checks import INT32_MAX, ConfigError, field_help
 from mnse_jax.config.presets import PRESETS, preset_values
-from mnse_jax.config.validate import follow_env, validate
+from mnse_jax.config.validate import MAX_STEPS, follow_env, validate
 
-__all__ = ["TrainConfig", "apply_overrides", "as_dict", "build", "field_of"]
+__all__ = ["UPPER_BOUNDS", "TrainConfig", "apply_overrides", "as_dict", "build", "field_of"]
+
+WIDTH_MAX = 16_384  # a layer of 16384 x 16384 float32 weights is 1 GiB, with Adam's moments 3 GiB
+
+UPPER_BOUNDS: dict[str, tuple[int | float | str, str]] = {
+    # key (top-level, dotted, or a derived property of TrainConfig): (the largest value, why); a string names the
+    # property that is the bound. Integer keys not listed are bounded by int32, float keys by float32.
+    "log_every": (MAX_STEPS, "a chunk's env steps are int32 counters"),
+    "eval_every": (MAX_STEPS, "env steps are int32 counters"),
+    "checkpoint_every": (MAX_STEPS, "env steps are int32 counters"),
+    "learning_starts": (MAX_STEPS, "env steps are int32 counters"),
+    "total_env_steps": (MAX_STEPS, "total_steps rounded up to whole chunks of log_every: int32 counters"),
+    "updates_per_step": (4096.0, "gradient updates per env step"),
+    "total_updates": (INT32_MAX, "the update counter is int32: num_envs x updates_per_step x vector steps"),
+    "batch_size": (
+        "buffer_capacity",
+        "the replay capacity min(buffer_size, total steps): minibatches come from it",
+    ),
+    "hidden": (WIDTH_MAX, "a layer's width"),
+    "mnse.inverse_hidden": (WIDTH_MAX, "a layer's width"),
+    "minred.hidden": (WIDTH_MAX, "a layer's width"),
+    "noveld.hidden": (WIDTH_MAX, "a layer's width"),
+    "noveld.embed": (WIDTH_MAX, "a layer's width"),
+    "mnse.mapping_bins": (4096, "pieces of the action map per action dimension"),
+    "mnse.inverse_bins": (4096, "bins of the inverse dynamics per action dimension"),
+    "eval_episodes": (4096, "evaluation episodes run in parallel, one world each"),
+    "nse_states": (4096, "start states of the entropy estimate"),
+    "nse_samples": (16_384, "policy samples per start state"),
+    "nse_pairs": (INT32_MAX, "the entropy estimate's distance matrices hold nse_states x nse_samples^2 floats"),
+    "stall_timeout_s": (INT32_MAX, "seconds on the watchdog's clock"),
+    "connect_timeout_s": (INT32_MAX, "seconds jax.distributed waits, an int32 there"),
+}
+"""The upper bound of every numeric key that needs one below int32 / float32 (`validate` reads it); docs/failures.md
+lists them."""
 
 
 _f = field_help  # short, for the long field list below
@@ -109,7 +142,7 @@ class TrainConfig:
     nse_samples: int = _f(256, "policy samples per start state for the kNN next-state entropy estimate")
 
     def __post_init__(self) -> None:
-        validate(self)  # mnse_jax/config/validate.py
+        validate(self, UPPER_BOUNDS)  # mnse_jax/config/validate.py
 
     @classmethod
     def from_preset(cls, name: str = "fast", **overrides: Any) -> TrainConfig:
@@ -227,6 +260,18 @@ class TrainConfig:
     @property
     def buffer_capacity(self) -> int:
         return min(self.buffer_size, self.total_env_steps)
+
+    @property
+    def total_updates(self) -> int:
+        """Gradient updates per seed over the whole run (off-policy; none on-policy: its epochs are per rollout)."""
+        if self.on_policy:
+            return 0
+        return self.updates_per_vector_step * self.num_chunks * self.steps_per_chunk
+
+    @property
+    def nse_pairs(self) -> int:
+        """Entries of the entropy estimate's distance matrices: nse_samples^2 per start state."""
+        return self.nse_states * self.nse_samples**2
 
 
 TOP_FIELDS: dict[str, dataclasses.Field] = {

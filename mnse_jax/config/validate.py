@@ -11,7 +11,7 @@ from typing import Any
 
 from mnse_jax.agents import registry as algorithms
 from mnse_jax.agents.registry import ALGO_NAMES, SECTIONS, section_fields
-from mnse_jax.config.checks import ConfigError, allowed, check_numbers, positive, widths
+from mnse_jax.config.checks import ConfigError, allowed, check_bounds, check_numbers, positive, widths
 from mnse_jax.config.presets import PRESETS, preset_algos
 
 MAX_STEPS = 2**31 - 2**20  # env_steps and updates are int32 counters of the compiled program
@@ -64,14 +64,18 @@ def follow_env(values: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any
     return values
 
 
-def validate(c: Any) -> None:
+def validate(c: Any, bounds: dict[str, tuple[Any, str]] | None = None) -> None:
     """Raise ConfigError (one line) for the first value outside what is allowed; ``episode_length=None`` becomes the
-    env's time limit."""
+    env's time limit. `bounds` is the table of upper bounds (`train_config.UPPER_BOUNDS`): the keys' own first, the
+    derived quantities' (``total_env_steps``, ...) once every key is known to be valid."""
+    bounds = bounds or {}
     from mnse_jax.envs import ACTUATORS, ENV_NAMES, resolve_actuator  # late import: envs imports brax
 
     if isinstance(c.total_steps, int) and c.total_steps > MAX_STEPS:
         raise ConfigError(f"total_steps={c.total_steps} is out of range; allowed: <= {MAX_STEPS} per seed")
     check_numbers(c, bounds={"seed": SEED_MAX})  # NaN, inf, overflowing integers: before anything computes
+    derived = {k for k, v in bounds.items() if isinstance(v[0], str) or isinstance(getattr(type(c), k, None), property)}
+    check_bounds(c, {k: v for k, v in bounds.items() if k not in derived})  # the keys' own bounds
     if isinstance(c.seed, int) and isinstance(c.seeds, int) and c.seed + c.seeds - 1 > SEED_MAX:
         raise ConfigError(
             f"seed={c.seed} with seeds={c.seeds} is out of range; allowed: seed + seeds - 1 <= {SEED_MAX}"
@@ -109,6 +113,8 @@ def validate(c: Any) -> None:
         positive(name, getattr(c, name))
     for name in ("checkpoint_every", "batch_size", "buffer_size", "update_unroll"):
         positive(name, getattr(c, name))
+    for name in ("nse_states",):
+        positive(name, getattr(c, name))
     for name in ("learning_starts", "seed"):
         positive(name, getattr(c, name), zero_ok=True)
     if c.compile_cache is not None and not c.compile_cache.strip():
@@ -138,7 +144,8 @@ def validate(c: Any) -> None:
         changed = next((f for f in section_fields(name) if getattr(section, f) != getattr(default, f)), None)
         if changed is not None:
             raise unused_section_error(f"{name}.{changed}", c.algo)
-    if c.on_policy:
+    if c.on_policy:  # no replay buffer, no minibatch drawn from one
+        check_bounds(c, {k: v for k, v in bounds.items() if k in derived and not isinstance(v[0], str)})
         return
     ups = c.num_envs * c.updates_per_step
     if abs(ups - round(ups)) > 1e-9 or round(ups) < 1:
@@ -151,3 +158,4 @@ def validate(c: Any) -> None:
             f"learning_starts={c.learning_starts} leaves no training within total_steps={c.total_steps}; "
             "allowed: learning_starts < total_steps"
         )
+    check_bounds(c, {k: v for k, v in bounds.items() if k in derived})  # total_env_steps, ...: every key is valid

@@ -4,7 +4,8 @@ Python runs signal handlers and exceptions only between bytecodes of the main th
 returns (a deadlock) never gives it one. `hard_exit` writes one line to stderr and calls `os._exit`, which works from
 any thread. Small writes that must not be cut in half (a metrics line, config.yaml, layout.json) run inside
 `whole_writes()`: a hard exit waits for the one in progress (at most `wait_s`). Committed checkpoints are safe
-without it: orbax writes a step into a temporary folder and renames it when complete.
+without it: orbax writes a step into a temporary folder and renames it when complete. Work that must run before
+such an exit (removing what a failed start created) is registered with `cleanup_on_hard_exit`.
 """
 
 from __future__ import annotations
@@ -12,12 +13,24 @@ from __future__ import annotations
 import os
 import sys
 import threading
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from contextlib import contextmanager, suppress
 
-__all__ = ["hard_exit", "whole_writes"]
+__all__ = ["cleanup_on_hard_exit", "hard_exit", "whole_writes"]
 
 _WRITES = threading.RLock()
+_CLEANUPS: list[Callable[[], None]] = []
+
+
+@contextmanager
+def cleanup_on_hard_exit(fn: Callable[[], None]) -> Iterator[None]:
+    """Within the block, a hard exit calls `fn()` (after the write in progress, before the process ends)."""
+    _CLEANUPS.append(fn)
+    try:
+        yield
+    finally:
+        with suppress(ValueError):
+            _CLEANUPS.remove(fn)
 
 
 @contextmanager
@@ -30,6 +43,9 @@ def whole_writes() -> Iterator[None]:
 def hard_exit(line: str, status: int, *, wait_s: float = 10.0) -> None:
     """Print `line` (one line, on a line of its own if stderr is a terminal) and end the process with `status`."""
     _WRITES.acquire(timeout=wait_s)  # never released: the process ends here
+    for fn in reversed(_CLEANUPS):
+        with suppress(Exception):
+            fn()
     with suppress(OSError, ValueError):
         sys.stdout.flush()
     newline = "\n" if _isatty() else ""  # off a progress bar's line

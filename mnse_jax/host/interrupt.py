@@ -8,16 +8,22 @@ Usage::
             state = train_chunk(state)        # a compiled chunk is never cut in half
             checkpointer.save(step, state)
 
-The first SIGINT or SIGTERM (what `timeout`, `kill` and batch schedulers send) while `graceful` sets `.requested`
-and `.signal` (its number) and prints one line at once, on a line of its own when stderr is a terminal with a
-progress bar on it. A second signal ends the process at once with one line (`abort(signum)` says what is kept) and
-exit status 128 + its number (`mnse_jax.host.hard_exit`), even while the main thread is blocked in a computation that
-never returns: the signals are read by a helper thread (`signal.set_wakeup_fd`), since Python runs its signal
-handlers only between bytecodes of the main thread. While not `graceful` (start-up: building, compiling; nothing to
-checkpoint yet) the first signal already ends the run: with `exit_at_once` (the command line) the process, with one
-line; otherwise `Interrupted` (a KeyboardInterrupt) is raised in the main thread at its next bytecode, and a second
-signal before that ends the process. Off the main thread, signal handlers cannot be installed: the context is then
-a no-op (`.requested` stays False, `.active` is False).
+The first SIGINT, SIGTERM (what `timeout`, `kill` and batch schedulers send) or SIGHUP (a closed terminal) while
+`graceful` sets `.requested` and `.signal` (its number) and prints one line at once, on a line of its own when
+stderr is a terminal with a progress bar on it. A second signal ends the process at once with one line
+(`abort(signum)` says what is kept) and exit status 128 + its number (`mnse_jax.host.hard_exit`), even while the
+main thread is blocked in a computation that never returns: the signals are read by a helper thread
+(`signal.set_wakeup_fd`), since Python runs its signal handlers only between bytecodes of the main thread. While not
+`graceful` (start-up: building, compiling; nothing to checkpoint yet) the first signal already ends the run: with
+`exit_at_once` (the command line) the process, with one line; otherwise `Interrupted` (a KeyboardInterrupt) is
+raised in the main thread at its next bytecode, and a second signal before that ends the process. Off the main
+thread, signal handlers cannot be installed: the context is then a no-op (`.requested` stays False, `.active` is
+False).
+
+Before and after such a context (importing JAX, parsing, printing the result, the interpreter's teardown), the
+command lines use `exit_on_signals`: a signal ends the process at once with one line and 128 + its number.
+`install_for_commands` sets that up at the very start of `import mnse_jax` when the process is one of the command
+lines, so that a signal during the imports is one line too.
 """
 
 from __future__ import annotations
@@ -34,7 +40,11 @@ from typing import Any
 
 from mnse_jax.host.hard_exit import hard_exit
 
-__all__ = ["GracefulInterrupt", "Interrupted", "signal_name"]
+__all__ = ["STOP_SIGNALS", "GracefulInterrupt", "Interrupted", "exit_on_signals", "install_for_commands", "signal_name"]
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""Signals that stop a run the same way (SIGHUP: the terminal closed)."""
+COMMANDS = ("mnse_jax.train", "mnse_jax.play")
 
 _DEFAULT_MESSAGE = (
     "interrupt received: finishing the current chunk, checkpointing, then exiting (the same signal again aborts)."
@@ -46,6 +56,30 @@ def signal_name(signum: int) -> str:
         return signal.Signals(signum).name
     except ValueError:
         return f"signal {signum}"
+
+
+def exit_on_signals(line: Callable[[int], str], signals: Sequence[int] = STOP_SIGNALS) -> dict[int, Any]:
+    """From now on each of `signals` ends the process at once: `[NAME] line(signum)`, exit status 128 + signum.
+
+    The handler exits (`hard_exit`) instead of raising, so that no `except` and no callback that swallows
+    exceptions (a garbage-collection callback, a `__del__`) can lose it. Returns the handlers replaced ({} off
+    the main thread, where handlers cannot be set).
+    """
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        hard_exit(f"[{signal_name(signum)}] {line(signum)}", 128 + signum)
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {s: signal.signal(s, handler) for s in signals}
+
+
+def install_for_commands() -> None:
+    """`exit_on_signals` from the first line of `import mnse_jax`, in `python -m mnse_jax.train` / `.play` only."""
+    argv = getattr(sys, "orig_argv", [])
+    command = next((argv[i + 1] for i, a in enumerate(argv[:-1]) if a == "-m"), None)
+    if command in COMMANDS:
+        exit_on_signals(lambda signum: "interrupted while starting (importing): exiting now; nothing was written")
 
 
 class Interrupted(KeyboardInterrupt):
@@ -62,7 +96,7 @@ class GracefulInterrupt:
     def __init__(
         self,
         *,
-        signals: Sequence[int] = (signal.SIGINT, signal.SIGTERM),
+        signals: Sequence[int] = STOP_SIGNALS,
         message: str = _DEFAULT_MESSAGE,
         abort: Callable[[int], str] | None = None,
         startup: Callable[[int], str] | None = None,
@@ -108,8 +142,9 @@ class GracefulInterrupt:
                 return
             self.requested = True
             self.signal = signum
-        newline = "\n" if sys.stderr.isatty() else ""  # off a progress bar's line
-        print(f"{newline}[{name}] {self.message}", file=sys.stderr, flush=True)
+        with contextlib.suppress(OSError, ValueError):  # a closed terminal (SIGHUP) must not end this thread
+            newline = "\n" if sys.stderr.isatty() else ""  # off a progress bar's line
+            print(f"{newline}[{name}] {self.message}", file=sys.stderr, flush=True)
 
     def _handler(self, signum: int, frame: FrameType | None) -> None:
         """The Python-level handler (main thread, between bytecodes): raises a pending start-up interrupt."""

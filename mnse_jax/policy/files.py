@@ -131,6 +131,56 @@ def sizes(config: TrainConfig) -> tuple[int, int]:
     return spec(make(config.env, actuator=config.actuator, eap=config.eap, backend=config.backend, worlds=1))
 
 
+# --------------------------------------------------------------------------------------------- policy-file checks
+FILE_HINT = f"allowed: a {EXPORT_FILE} as a run wrote it"
+
+
+def read_policy_file(path: Path) -> tuple[TrainConfig, int, int, Leaves]:
+    """(config, obs_size, act_size, leaves) of a policy file, each field checked: a crafted or cut file, a missing
+    field, sizes that are not its env's or leaves that are not one per run are one-line ConfigErrors."""
+    try:
+        text, obs_size, act_size, runs = read_export(path)
+    except KeyError as err:
+        raise ConfigError(f"{path} lacks the field {err.args[0]!r}; {FILE_HINT}") from None
+    except (ValueError, TypeError) as err:
+        if isinstance(err, ConfigError):
+            raise
+        raise ConfigError(f"{path} has a field of the wrong type ({err}); {FILE_HINT}") from None
+    bad = next((k for k, v in runs.items() if not isinstance(v, np.ndarray) or v.ndim == 0), None)
+    if not isinstance(text, str) or bad is not None:
+        field = "config (not text)" if not isinstance(text, str) else f"leaves/{bad} (not an array per run)"
+        raise ConfigError(f"{path} has a field of the wrong type: {field}; {FILE_HINT}")
+    config = config_from_yaml(text, f"{path}: policy config")
+    env_sizes = sizes(config)
+    if (obs_size, act_size) != env_sizes:
+        raise ConfigError(
+            f"{path} gives obs_size={obs_size}, act_size={act_size}, its config's env={config.env} has "
+            f"{env_sizes[0]}, {env_sizes[1]}; {FILE_HINT}"
+        )
+    runs_of = {k: v.shape[0] for k, v in runs.items()}
+    wrong = next((k for k, n in runs_of.items() if n != config.num_runs), None)
+    mean = runs.get("obs_stats/mean")
+    if wrong is not None or (mean is not None and mean.shape != (config.num_runs, obs_size)):
+        what = f"{wrong} holds {runs_of[wrong]} run(s)" if wrong else f"obs_stats/mean has shape {mean.shape}"
+        raise ConfigError(f"{path}: {what}, its config gives {config.num_runs} of obs_size {obs_size}; {FILE_HINT}")
+    return config, obs_size, act_size, runs
+
+
+def check_same_run(file_config: TrainConfig, config: TrainConfig, path: Path) -> None:
+    """ConfigError (one line) unless the policy file at `path` is of the run `config` (the directory's) describes:
+    the same values in every key but those a resume may change."""
+    from mnse_jax.training.resume import IGNORED, _flat, run_record
+
+    mine, theirs = _flat(run_record(file_config)), _flat(run_record(config))
+    differ = [k for k in sorted(set(mine) | set(theirs)) if k not in IGNORED and mine.get(k) != theirs.get(k)]
+    if differ:
+        shown = ", ".join(f"{k} {mine.get(k)!r} in the file, {theirs.get(k)!r} in config.yaml" for k in differ[:3])
+        raise ConfigError(
+            f"{path} is not the policy of the run in {path.parent} ({shown}); allowed: that run's own {EXPORT_FILE} "
+            "(a checkpoint that restores), or load the file by its own path"
+        )
+
+
 def load_policy(path: str | Path, *, seed: int | None = None, step: int | None = None) -> Policy:
     """The policy of a run directory's newest restorable checkpoint (or of its / a given `policy.msgpack`).
 
@@ -139,8 +189,7 @@ def load_policy(path: str | Path, *, seed: int | None = None, step: int | None =
     """
     path = Path(path)
     if path.is_file():
-        text, obs_size, act_size, runs = read_export(path)
-        config = config_from_yaml(text, "policy config")
+        config, obs_size, act_size, runs = read_policy_file(path)
         return build_policy(config, obs_size, act_size, runs, pick_run(config, seed))
     if not path.is_dir():
         raise ConfigError(f"{str(path)!r} is not a run directory or a {EXPORT_FILE} file")
@@ -156,6 +205,8 @@ def load_policy(path: str | Path, *, seed: int | None = None, step: int | None =
     runs = restore_policy_leaves(path, [*names, *_EXTRA], step=step)
     if runs is None:
         if step is None and (path / EXPORT_FILE).is_file():
-            return load_policy(path / EXPORT_FILE, seed=seed)
+            file_config, obs_size, act_size, runs = read_policy_file(path / EXPORT_FILE)
+            check_same_run(file_config, config, path / EXPORT_FILE)  # never another run's policy, silently
+            return build_policy(config, obs_size, act_size, runs, run)
         raise ConfigError(f"{str(path)!r} has no checkpoint that restores (nor a {EXPORT_FILE})")
     return build_policy(config, obs_size, act_size, runs, run)

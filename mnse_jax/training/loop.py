@@ -195,6 +195,8 @@ def _run_locked(
             ) from err
         except ValueError as err:
             raise ConfigError(f"resume={str(resume_dir)!r}: {err}; allowed: a run directory with one") from err
+        if start_chunk >= config.num_chunks:  # a finished run: nothing to train, so no file of it is rewritten
+            return RunResult(run_dir=run_dir, state=layout.real_runs(state), chunks_done=start_chunk, interrupted=False)
         if primary:
             drop_records_after(run_dir / METRICS_FILE, key="chunk", value=start_chunk)
     else:  # a new run, or a resumed one that never reached its first checkpoint

@@ -62,7 +62,7 @@ class Watchdog:
                     continue
                 left = armed[0] - time.monotonic()
                 if left > 0:
-                    self._cond.wait(timeout=left)
+                    self._cond.wait(timeout=min(left, threading.TIMEOUT_MAX))  # a longer wait raises OverflowError
                     continue
                 self._exit_fn(armed[1](), armed[2])  # under the lock: the step cannot end in between
                 self._armed = None  # only reached with an exit_fn that returns (tests)
