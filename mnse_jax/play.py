@@ -208,12 +208,13 @@ def main(argv: list[str] | None = None) -> int:
     """Parse, play, report; bad input is one line on stderr and exit status 2 (see the module doc)."""
     from mnse_jax.host.hard_exit import cleanup_on_hard_exit
     from mnse_jax.host.interrupt import exit_on_signals
-    from mnse_jax.training.failures import EXIT_FILE_SYSTEM, os_cause
+    from mnse_jax.training.failures import EXIT_FILE_SYSTEM, mute_damaged_reads, os_cause
 
     argv = sys.argv[1:] if argv is None else argv
     if any(a in ("-h", "--help", "help") for a in argv):
         print(USAGE)
         return 0
+    mute_damaged_reads()  # a damaged checkpoint is one line of load_policy's own
     try:
         args = parse(argv)
         check_run(args)

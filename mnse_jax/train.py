@@ -41,8 +41,11 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str], phase: list[str]) -> int:
     try:
         config = parse_args(argv)
+        from mnse_jax.training import failures
         from mnse_jax.training.failures import FileSystemFailure, RunFailure, interrupted_status, mute_write_noise
         from mnse_jax.training.loop import run  # late import: jax and brax load only for a real run
+
+        failures.mute_damaged_reads()  # a damaged checkpoint is reported in one line of the run's own
 
         try:
             result = run(config, exit_on_signal=True)  # a signal before the first chunk: one line, exit at once

@@ -130,6 +130,9 @@ def _algo(name: str) -> algorithms.Algorithm:
 
 def _typed(cfg: DictConfig, key: str, value: str) -> Any:
     """The text `value` of `key` as the key's declared type (a one-line ConfigError if it is not one)."""
+    kind = _kind(key)
+    if kind in ("str", "str | None"):  # the text as typed: no YAML folding of a newline, no ${...} interpolation
+        return None if value == "null" and kind == "str | None" else value
     try:
         parsed = OmegaConf.select(_assign(cfg, key, value), key)
     except OmegaConfBaseException as err:

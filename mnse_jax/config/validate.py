@@ -7,6 +7,7 @@ its functions take the configuration as `Any`.
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 from mnse_jax.agents import registry as algorithms
@@ -19,6 +20,7 @@ SEED_MAX = 2**32 - 1  # jax.random.PRNGKey keeps 32 bits of a seed (without x64)
 BACKENDS = ("mjx", "generalized", "positional", "spring")
 ACTIVATIONS = ("relu", "tanh", "silu", "elu")
 LOGGERS = ("jsonl", "tensorboard")
+NAME_MAX = 255  # bytes of one file or folder name (Linux, macOS)
 
 
 def unused_section_error(key: str, algo: str) -> ConfigError:
@@ -49,6 +51,25 @@ def _check_timeouts(c: Any) -> None:
         if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value) or value <= 0:
             null = "null (off) or " if allow_null else ""
             raise ConfigError(f"{name}={value!r} is invalid; allowed: {null}a finite number of seconds > 0")
+
+
+def _check_paths(c: Any) -> None:
+    """`run_dir` and `resume`: no control character (a newline is a typing slip, not a folder name), each component
+    within the file system's NAME_MAX; a leading `~` is the home directory (as the shell would give it)."""
+    for name in ("run_dir", "resume"):
+        value = getattr(c, name)
+        if value is None:
+            continue
+        if not isinstance(value, str) or not value or any(ord(ch) < 32 or ord(ch) == 127 for ch in value):
+            raise ConfigError(f"{name}={value!r} is invalid; allowed: a non-empty path without control characters")
+        long = next((part for part in value.split("/") if len(part.encode()) > NAME_MAX), None)
+        if long is not None:
+            raise ConfigError(
+                f"{name}={value[:60]!r}... has a component of {len(long.encode())} bytes; allowed: <= {NAME_MAX} "
+                "bytes per folder name"
+            )
+        if value.startswith("~"):
+            object.__setattr__(c, name, os.path.expanduser(value))
 
 
 def follow_env(values: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
@@ -117,6 +138,7 @@ def validate(c: Any, bounds: dict[str, tuple[Any, str]] | None = None) -> None:
         positive(name, getattr(c, name))
     for name in ("learning_starts", "seed"):
         positive(name, getattr(c, name), zero_ok=True)
+    _check_paths(c)
     if c.compile_cache is not None and not c.compile_cache.strip():
         raise ConfigError(f"compile_cache={c.compile_cache!r} is invalid; allowed: a directory path or null")
     for name in ("solver_iterations", "ls_iterations"):

@@ -46,17 +46,17 @@ def hard_exit(line: str, status: int, *, wait_s: float = 10.0) -> None:
     for fn in reversed(_CLEANUPS):
         with suppress(Exception):
             fn()
-    with suppress(OSError, ValueError):
-        sys.stdout.flush()
+    for stream in (sys.stdout, sys.stderr, sys.__stderr__):
+        with suppress(OSError, ValueError, AttributeError):
+            stream.flush()
     newline = "\n" if _isatty() else ""  # off a progress bar's line
-    with suppress(OSError, ValueError):
-        sys.stderr.write(f"{newline}{line}\n")
-        sys.stderr.flush()
+    with suppress(OSError):  # to the file descriptor: sys.stderr may be redirected for a while (an import's output)
+        os.write(2, f"{newline}{line}\n".encode(errors="replace"))
     os._exit(status)
 
 
 def _isatty() -> bool:
     try:
-        return sys.stderr.isatty()
-    except (OSError, ValueError):
+        return os.isatty(2)
+    except OSError:
         return False

@@ -30,9 +30,10 @@ from mnse_jax.config import ConfigError
 
 EXIT_OK, EXIT_ERROR, EXIT_BAD_INPUT, EXIT_DIVERGED, EXIT_FILE_SYSTEM, EXIT_STALLED = 0, 1, 2, 3, 4, 5
 FILE_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.EPERM, errno.ENOTDIR, errno.EISDIR,
-               errno.EEXIST, errno.EIO, errno.ENOENT)  # fmt: skip
+               errno.EEXIST, errno.EIO, errno.ENOENT, errno.ENAMETOOLONG, errno.ELOOP)  # fmt: skip
 # Matched in an error's text too (ENOENT, EEXIST and EPERM are not: their messages also describe other failures).
-TEXT_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.ENOTDIR, errno.EISDIR, errno.EIO)
+TEXT_ERRNOS = (errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES, errno.ENOTDIR, errno.EISDIR, errno.EIO,
+               errno.ENAMETOOLONG)  # fmt: skip
 
 
 def interrupted_status(signum: int) -> int:
@@ -125,6 +126,22 @@ def mute_write_noise() -> Callable[[], None]:
             log.setLevel(level)
 
     return restore
+
+
+DAMAGED_READ_LOGS = ("Failed to read Metadata file", "Metadata file does not exist", "Failed to get item metadata")
+
+
+class _DamagedReads(logging.Filter):
+    def filter(self, record: logging.LogRecord) -> bool:
+        return not any(record.getMessage().startswith(text) for text in DAMAGED_READ_LOGS)
+
+
+def mute_damaged_reads() -> None:
+    """Drop orbax's logs about a checkpoint whose metadata does not read (once per reader, several per step): the
+    command lines report each damaged checkpoint in one line of their own. Idempotent; other logs still show."""
+    absl = logging.getLogger("absl")
+    if not any(isinstance(f, _DamagedReads) for f in absl.filters):
+        absl.addFilter(_DamagedReads())
 
 
 @contextmanager
