@@ -82,9 +82,7 @@ def check_bounds(config: Any, bounds: dict[str, tuple[Any, str]], keys: tuple[st
         bound = _value(config, limit) if isinstance(limit, str) else limit
         if values and max(values) > bound:
             shown = list(value) if isinstance(value, tuple) else value
-            named = (
-                f"{limit}={bound}" if isinstance(limit, str) else f"{bound:g}" if isinstance(bound, float) else bound
-            )
+            named = f"{bound:g}" if isinstance(bound, float) else bound
             raise ConfigError(f"{key}={shown!r} is out of range; allowed: <= {named} ({why})")
 
 
