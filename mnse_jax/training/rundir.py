@@ -41,7 +41,7 @@ def refuse_existing(run_dir: Path) -> None:
     with contextlib.suppress(OSError):  # an unreadable directory is refused when the run creates it
         parts = run_parts(run_dir)
         if parts:
-            resumable = any(p in parts for p in ("config.yaml", "checkpoints"))
+            resumable = any(p in parts for p in (*FILES, "checkpoints", "checkpoints.damaged"))  # a run's own
             hint = f"resume={str(run_dir)!r} or a new run_dir" if resumable else "a new run_dir (or move them away)"
             raise ConfigError(f"run_dir={str(run_dir)!r} already holds a run ({', '.join(parts)}); allowed: {hint}")
 
@@ -99,11 +99,11 @@ def claim(run_dir: Path, *, primary: bool) -> Iterator[None]:
     with start_errors(run_dir):
         made_dir = not run_dir.exists()
         run_dir.mkdir(parents=True, exist_ok=True)
-        before = set(os.listdir(run_dir))
-        made_lock = LOCK_FILE not in before
+        made_lock = not (run_dir / LOCK_FILE).exists()
         lock = RunLock(run_dir) if primary else None
         if lock is not None:
             lock.acquire()
+        before = set(os.listdir(run_dir))  # under the lock: no other run writes here meanwhile
     tidy = lambda: _tidy(run_dir, before, made_dir, made_lock)
     try:
         with cleanup_on_hard_exit(tidy if primary else lambda: None):
