@@ -164,11 +164,13 @@ def check_run(args: PlayArgs) -> None:
         )
 
 
-def out_dir(args: PlayArgs) -> Path:
-    """The output folder, created and tried with a write; ConfigError (one line) naming it if it cannot be."""
+def out_dir(args: PlayArgs) -> tuple[Path, bool]:
+    """The output folder, created and tried with a write, and whether this call made it; ConfigError (one line)
+    naming it if it cannot be."""
     out = args.out or args.run_dir / "play"
     if args.run_dir.is_file() and args.out is None:
         out = args.run_dir.parent / "play"
+    made = not out.exists()
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".play-write-test"
@@ -178,7 +180,7 @@ def out_dir(args: PlayArgs) -> Path:
         raise ConfigError(
             f"out={str(out)!r} cannot be written: {err.strerror or err}; allowed: a writable folder"
         ) from None
-    return out
+    return out, made
 
 
 def _files(folder: Path) -> dict[str, int]:
@@ -189,12 +191,16 @@ def _files(folder: Path) -> dict[str, int]:
         return {}
 
 
-def remove_new(folder: Path, before: dict[str, int]) -> None:
-    """Remove the files of `folder` that are new or changed since `before` (what a failed play wrote)."""
+def remove_new(folder: Path, before: dict[str, int], made: bool = False) -> None:
+    """Remove the files of `folder` that are new or changed since `before` (what a failed play wrote), and the
+    folder itself if play `made` it and it is empty now."""
     for name, mtime in _files(folder).items():
         if before.get(name) != mtime:
             with contextlib.suppress(OSError):
                 (folder / name).unlink()
+    if made:
+        with contextlib.suppress(OSError):
+            folder.rmdir()
 
 
 def _quiet() -> None:
@@ -218,7 +224,7 @@ def main(argv: list[str] | None = None) -> int:
     try:
         args = parse(argv)
         check_run(args)
-        out = out_dir(args)
+        out, made = out_dir(args)
     except (ConfigError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
@@ -228,14 +234,14 @@ def main(argv: list[str] | None = None) -> int:
     )
     _quiet()
     try:
-        with cleanup_on_hard_exit(lambda: remove_new(out, before)):
+        with cleanup_on_hard_exit(lambda: remove_new(out, before, made)):
             play(args if args.out else replace(args, out=out))
     except (ConfigError, FileNotFoundError) as err:
-        remove_new(out, before)
+        remove_new(out, before, made)
         print(f"error: {err}", file=sys.stderr)
         return 2
     except OSError as err:
-        remove_new(out, before)
+        remove_new(out, before, made)
         cause = os_cause(err) or (str(err), None)
         where = f" ({cause[1]})" if cause[1] else ""
         print(

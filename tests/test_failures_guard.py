@@ -140,7 +140,7 @@ def test_a_directory_never_gives_another_runs_policy_file(finished, onestep, tmp
 
     capfd.readouterr()
     assert "is not the policy of the run" in one_line(capfd, play([str(run_dir)]), 2)
-    assert not (run_dir / "play").exists() or not any((run_dir / "play").iterdir())
+    assert not (run_dir / "play").exists()  # the folder play made for its output is removed again
 
 
 @pytest.mark.parametrize("craft", ["no leaves", "no config", "obs_size x", "sizes of another env", "runs"])
