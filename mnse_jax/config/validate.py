@@ -7,11 +7,12 @@ its functions take the configuration as `Any`.
 from __future__ import annotations
 
 import math
+import os
 from typing import Any
 
 from mnse_jax.agents import registry as algorithms
 from mnse_jax.agents.registry import ALGO_NAMES, SECTIONS, section_fields
-from mnse_jax.config.checks import ConfigError, allowed, check_numbers, positive, widths
+from mnse_jax.config.checks import ConfigError, allowed, check_bounds, check_numbers, positive, widths
 from mnse_jax.config.presets import PRESETS, preset_algos
 
 MAX_STEPS = 2**31 - 2**20  # env_steps and updates are int32 counters of the compiled program
@@ -19,6 +20,7 @@ SEED_MAX = 2**32 - 1  # jax.random.PRNGKey keeps 32 bits of a seed (without x64)
 BACKENDS = ("mjx", "generalized", "positional", "spring")
 ACTIVATIONS = ("relu", "tanh", "silu", "elu")
 LOGGERS = ("jsonl", "tensorboard")
+NAME_MAX = 255  # bytes of one file or folder name (Linux, macOS)
 
 
 def unused_section_error(key: str, algo: str) -> ConfigError:
@@ -51,6 +53,25 @@ def _check_timeouts(c: Any) -> None:
             raise ConfigError(f"{name}={value!r} is invalid; allowed: {null}a finite number of seconds > 0")
 
 
+def _check_paths(c: Any) -> None:
+    """`run_dir` and `resume`: no control character (a newline is a typing slip, not a folder name), each component
+    within the file system's NAME_MAX; a leading `~` is the home directory (as the shell would give it)."""
+    for name in ("run_dir", "resume"):
+        value = getattr(c, name)
+        if value is None:
+            continue
+        if not isinstance(value, str) or not value or any(ord(ch) < 32 or ord(ch) == 127 for ch in value):
+            raise ConfigError(f"{name}={value!r} is invalid; allowed: a non-empty path without control characters")
+        long = next((part for part in value.split("/") if len(part.encode()) > NAME_MAX), None)
+        if long is not None:
+            raise ConfigError(
+                f"{name}={value[:60]!r}... has a component of {len(long.encode())} bytes; allowed: <= {NAME_MAX} "
+                "bytes per folder name"
+            )
+        if value.startswith("~"):
+            object.__setattr__(c, name, os.path.expanduser(value))
+
+
 def follow_env(values: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
     """``values`` (a config as a dict) with ``episode_length`` reset to None (the env's) where ``changes`` picks
     another env and leaves ``episode_length`` alone, if it was the old env's own time limit."""
@@ -64,14 +85,18 @@ def follow_env(values: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any
     return values
 
 
-def validate(c: Any) -> None:
+def validate(c: Any, bounds: dict[str, tuple[Any, str]] | None = None) -> None:
     """Raise ConfigError (one line) for the first value outside what is allowed; ``episode_length=None`` becomes the
-    env's time limit."""
+    env's time limit. `bounds` is the table of upper bounds (`train_config.UPPER_BOUNDS`): the keys' own first, the
+    derived quantities' (``total_env_steps``, ...) once every key is known to be valid."""
+    bounds = bounds or {}
     from mnse_jax.envs import ACTUATORS, ENV_NAMES, resolve_actuator  # late import: envs imports brax
 
     if isinstance(c.total_steps, int) and c.total_steps > MAX_STEPS:
         raise ConfigError(f"total_steps={c.total_steps} is out of range; allowed: <= {MAX_STEPS} per seed")
     check_numbers(c, bounds={"seed": SEED_MAX})  # NaN, inf, overflowing integers: before anything computes
+    derived = {k for k, v in bounds.items() if isinstance(v[0], str) or isinstance(getattr(type(c), k, None), property)}
+    check_bounds(c, {k: v for k, v in bounds.items() if k not in derived})  # the keys' own bounds
     if isinstance(c.seed, int) and isinstance(c.seeds, int) and c.seed + c.seeds - 1 > SEED_MAX:
         raise ConfigError(
             f"seed={c.seed} with seeds={c.seeds} is out of range; allowed: seed + seeds - 1 <= {SEED_MAX}"
@@ -109,8 +134,11 @@ def validate(c: Any) -> None:
         positive(name, getattr(c, name))
     for name in ("checkpoint_every", "batch_size", "buffer_size", "update_unroll"):
         positive(name, getattr(c, name))
+    for name in ("nse_states",):
+        positive(name, getattr(c, name))
     for name in ("learning_starts", "seed"):
         positive(name, getattr(c, name), zero_ok=True)
+    _check_paths(c)
     if c.compile_cache is not None and not c.compile_cache.strip():
         raise ConfigError(f"compile_cache={c.compile_cache!r} is invalid; allowed: a directory path or null")
     for name in ("solver_iterations", "ls_iterations"):
@@ -138,7 +166,8 @@ def validate(c: Any) -> None:
         changed = next((f for f in section_fields(name) if getattr(section, f) != getattr(default, f)), None)
         if changed is not None:
             raise unused_section_error(f"{name}.{changed}", c.algo)
-    if c.on_policy:
+    if c.on_policy:  # no replay buffer, no minibatch drawn from one
+        check_bounds(c, {k: v for k, v in bounds.items() if k in derived and not isinstance(v[0], str)})
         return
     ups = c.num_envs * c.updates_per_step
     if abs(ups - round(ups)) > 1e-9 or round(ups) < 1:
@@ -151,3 +180,4 @@ def validate(c: Any) -> None:
             f"learning_starts={c.learning_starts} leaves no training within total_steps={c.total_steps}; "
             "allowed: learning_starts < total_steps"
         )
+    check_bounds(c, {k: v for k, v in bounds.items() if k in derived})  # total_env_steps, ...: every key is valid
