@@ -30,6 +30,7 @@ from mnse_jax.host.metrics import read_metrics
 METHODS = {
     "sac": ["algo=sac"],
     "sac_oracle": ["algo=sac", "oracle_map=true"],  # the fixed map onto the effective range: the ceiling
+    "sac_noise": ["algo=sac", "sac.target_entropy_shift=actuator"],  # the oracle's torque noise, no map
     # Algorithm 1 names its objective and its entropy: the package's defaults are now joint and applied.
     "mnse": ["algo=mnse", "mnse.theta_estimator=model", *ALGORITHM_1_KEYS],  # the gap alone
     "mnse_paper": ["algo=mnse", "mnse.theta_estimator=paper", *ALGORITHM_1_KEYS],  # Eq. 13
@@ -95,6 +96,14 @@ def extra_metrics(run_dir: Path) -> dict:
         "theta_grad_q_norm",
         "theta_grad_gap_norm",
         "theta_grad_cosine",
+        "bin_entropy",
+        "mutual_info_bound",
+        "actuator_entropy",
+        "actuator_atom_mass",
+        "inv_nll_stored_e",
+        "inv_nll_current_e",
+        "inv_lag",
+        "eval/episode_return_se",
     )
     out = {key: last(key) for key in keys}
     lengths = out["eval/episode_length"]

@@ -103,6 +103,20 @@ def oracle_map(e: jax.Array, eap: float | jax.Array, kind: str) -> jax.Array:
     return jnp.sign(e) * (1.0 - eap + eap * jnp.abs(e))
 
 
+def oracle_log_slope(eap: float, kind: str) -> float:
+    """ln |d oracle_map / de| per action dimension, the oracle map's slope onto the actuator's effective range.
+
+    The oracle map is linear on each side with slope eap for both nonlinearities (saturation: u = eap e; dead zone:
+    u = sign(e)(1 - eap + eap |e|)), so the value is ln eap; "none" gives 0. A policy whose applied-action entropy
+    is H + |A| ln eap puts the same noise on the actuator's effective range as the oracle's policy with entropy H:
+    SAC's target entropy shifted by ``|A| * oracle_log_slope`` is the noise-matched control
+    (``sac.target_entropy_shift=actuator``).
+    """
+    check_kind(kind)
+    check_eap(eap)
+    return 0.0 if kind == "none" else float(np.log(eap))
+
+
 class ActuatorWrapper(Wrapper):
     """Applies ``apply_actuator(clip(u, -1, 1), eap, kind)`` to every action before the inner step.
 

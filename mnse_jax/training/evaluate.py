@@ -15,6 +15,15 @@ from mnse_jax.envs import Env, State
 from mnse_jax.training.base import Norm, with_eap
 
 
+def return_standard_error(returns: jax.Array) -> jax.Array:
+    """Standard error of the mean return over one evaluation's episodes, (): the sample standard deviation
+    (ddof 1) over sqrt(n). NaN (null in metrics.jsonl) for a single episode, which gives no estimate of it."""
+    n = returns.shape[0]
+    if n < 2:
+        return jnp.full((), jnp.nan, returns.dtype)
+    return jnp.std(returns, ddof=1) / jnp.sqrt(n)
+
+
 def make_evaluate(config: TrainConfig, eval_env: Env, agent: Agent, norm: Norm) -> Callable[[Any], Metrics]:
     """`evaluate(state)`: deterministic returns and the next-state entropy, for any algorithm's train state.
 
@@ -80,6 +89,7 @@ def make_evaluate(config: TrainConfig, eval_env: Env, agent: Agent, norm: Norm) 
             **extra,
             "eval/episode_return": jnp.mean(total),
             "eval/episode_return_std": jnp.std(total),
+            "eval/episode_return_se": return_standard_error(total),
             "eval/episode_length": counts[1] / config.eval_episodes,
             "eval/redundant_fraction": counts[0] / jnp.maximum(counts[1], 1.0),
             "eval/next_state_entropy": next_state_entropy(state, starts, sample_key),

@@ -29,6 +29,7 @@ from flax import struct
 
 from mnse_jax.agents.mnse import action_map, inverse_dynamics
 from mnse_jax.agents.mnse.forward_model import ForwardModel, model_loss
+from mnse_jax.agents.mnse.inverse_target import LogPinvFn, lag_metrics, make_log_pinv
 from mnse_jax.agents.mnse.losses import (
     inverse_dynamics_loss,
     joint_theta_gradient,
@@ -37,6 +38,7 @@ from mnse_jax.agents.mnse.losses import (
     residual_next_state,
     theta_loss,
 )
+from mnse_jax.agents.mnse.measures import make_measures
 from mnse_jax.agents.sac.agent import SACState, make_sac_parts
 from mnse_jax.config import TrainConfig
 from mnse_jax.core.networks import ACTIVATIONS, log_prob, mode
@@ -102,7 +104,7 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         return loss, {}
 
     def log_pinv_through_model(
-        e: jax.Array, batch: Transition, inverse: PyTree, model: PyTree
+        e: jax.Array, batch: Transition, inverse: PyTree, model: PyTree, log_pinv: LogPinvFn
     ) -> Callable[[jax.Array], jax.Array]:
         """a -> log p_inv(e | s, s'(a)) (B,), s'(a) = s' + g(s, a) - g(s, a_t); p_inv and g held fixed."""
         inverse, model = jax.lax.stop_gradient((inverse, model))
@@ -111,15 +113,15 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
             s_next = residual_next_state(
                 lambda x: model_net.apply(model, batch.obs, x), a, batch.action, batch.next_obs
             )
-            return inverse_dynamics.log_prob(inverse_net.apply(inverse, batch.obs, s_next), e)  # (B,)
+            return log_pinv(inverse_net.apply(inverse, batch.obs, s_next), e)  # (B,)
 
         return log_pinv_of_action
 
     def model_th_loss(
-        theta: jax.Array, e: jax.Array, batch: Transition, inverse: PyTree, model: PyTree
+        theta: jax.Array, e: jax.Array, batch: Transition, inverse: PyTree, model: PyTree, log_pinv: LogPinvFn
     ) -> tuple[jax.Array, Metrics]:
         """-mean log p_inv(e | s, s'(f_theta(e))), through the forward model (`log_pinv_through_model`)."""
-        log_pinv_of_action = log_pinv_through_model(e, batch, inverse, model)
+        log_pinv_of_action = log_pinv_through_model(e, batch, inverse, model, log_pinv)
         return pathwise_theta_loss(theta, e, log_pinv_of_action, slope_floor=floor), {}
 
     def joint_th_step(
@@ -130,6 +132,7 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         sac_state: SACState,
         inverse: PyTree,
         model: PyTree,
+        log_pinv: LogPinvFn,
     ) -> tuple[jax.Array, PyTree, Metrics]:
         """Eq. 9 for theta: Q through the map on the policy's sample, w * alpha * gap on the stored inner action."""
         q_params = jax.lax.stop_gradient(sac_state.q)
@@ -138,13 +141,15 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         def q_of_action(a: jax.Array) -> jax.Array:
             return jnp.min(sac.q_net.apply(q_params, batch.obs, a), axis=0)  # (B,)
 
-        log_pinv_of_action = log_pinv_through_model(e_stored, batch, inverse, model)
+        log_pinv_of_action = log_pinv_through_model(e_stored, batch, inverse, model, log_pinv)
         terms = lambda th: joint_theta_terms(th, e_policy, q_of_action, e_stored, log_pinv_of_action, floor)
         alpha = jnp.exp(sac_state.log_alpha)
         grad, metrics = joint_theta_gradient(terms, theta, alpha, config.mnse.gap_weight)
         return (*apply_gradient(theta_tx, theta, theta_opt, grad), metrics)
 
     joint = config.mnse.objective == "joint"
+    applied_target = config.mnse.inverse_target == "applied"
+    measure = make_measures(config, sac.policy_net.apply, floor)
     applied = config.mnse.entropy == "applied"
     theta_step = joint_th_step if joint else gradient_update(model_th_loss if use_model else th_loss, theta_tx)
 
@@ -178,14 +183,17 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         return action_map.forward(state.theta, e, floor), {"e": e}
 
     def update(state: MNSEState, batch: Transition, key: jax.Array) -> tuple[MNSEState, Metrics]:
-        # 1. Inverse dynamics (Eq. 11) on the stored inner actions (joint) or on the re-inverted ones (paper).
-        e = batch.extras["e"] if joint else action_map.inverse(state.theta, batch.action, floor)  # (B, A)
+        # 1. Inverse dynamics (Eq. 11) on the stored inner actions (joint) or on the re-inverted ones (paper), or on
+        # the applied actions' bins (inverse_target=applied), converted to e's bins through the current map.
+        e_current = action_map.inverse(state.theta, batch.action, floor)  # (B, A)
+        e = batch.extras["e"] if joint else e_current  # (B, A)
         inverse, inverse_opt, _, inv_metrics = inverse_step(
-            state.inverse, state.inverse_opt, batch.obs, batch.next_obs, e
+            state.inverse, state.inverse_opt, batch.obs, batch.next_obs, batch.action if applied_target else e
         )
         # 2. Action map along the chosen objective and estimator, with the updated p_inv (and forward model).
+        pinv_fn = make_log_pinv(config.mnse.inverse_target, state.theta, floor, config.mnse.inverse_bins)
         logits = inverse_net.apply(inverse, batch.obs, batch.next_obs)  # (B, A, M)
-        log_pinv = inverse_dynamics.log_prob(logits, e)  # (B,)
+        log_pinv = pinv_fn(logits, e)  # (B,)
         model_parts, model_metrics, theta_metrics = {}, {}, {}
         if use_model:
             model, model_opt, _, model_metrics = model_step(
@@ -196,10 +204,10 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
             theta_key, key = jax.random.split(key)
             e_policy, _ = sac.sample(state.sac.policy, batch.obs, theta_key)  # (B, A), the actor's kind of sample
             theta, theta_opt, theta_metrics = theta_step(
-                state.theta, state.theta_opt, e_policy, batch, state.sac, inverse, model
+                state.theta, state.theta_opt, e_policy, batch, state.sac, inverse, model, pinv_fn
             )
         elif use_model:
-            theta, theta_opt, _, _ = theta_step(state.theta, state.theta_opt, e, batch, inverse, model)
+            theta, theta_opt, _, _ = theta_step(state.theta, state.theta_opt, e, batch, inverse, model, pinv_fn)
         else:
             theta, theta_opt, _, _ = theta_step(
                 state.theta, state.theta_opt, batch.action, log_pinv, state.sac.policy, batch.obs
@@ -222,12 +230,17 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         sac_metrics["applied_entropy"] = sac_metrics["entropy"] + (0.0 if applied else log_det)
         sac_metrics["inner_entropy"] = sac_metrics["entropy"] - (log_det if applied else 0.0)
         k = action_map.slopes(theta, floor)  # (A, N)
+        gap = jnp.mean(log_pinv)
+        measures = measure(sac_state.policy, batch.obs, theta)
         metrics = {
             **sac_metrics,
             **inv_metrics,
             **model_metrics,
             **theta_metrics,
-            "gap_term": jnp.mean(log_pinv),
+            **measures,
+            **lag_metrics(pinv_fn, logits, batch.extras["e"], e_current),
+            "mutual_info_bound": measures["bin_entropy"] + gap,
+            "gap_term": gap,
             "slope_min": jnp.min(k),
             "slope_max": jnp.max(k),
         }

@@ -42,6 +42,12 @@ class MNSEConfig(Section):
         "w, the gap term's weight in theta's joint objective Q + w * alpha * gap: 1 = Eq. 9, 0 = theta on Q alone "
         "(the control that asks whether next-state entropy matters); objective=joint only",
     )
+    inverse_target: str = field_help(
+        "stored",
+        "what p_inv is fit on: stored (the inner action e: the stored one with objective=joint, f^-1(a_t) with "
+        "paper) or applied (the applied action's bins, which do not move with theta, converted to e's bins through "
+        "the current map)",
+    )
     entropy: str = field_help(
         "applied",
         "entropy bookkeeping of the SAC part: inner (Theorem 5.1: log pi_i(e|s), alpha's target on H(pi_i)) or "
@@ -52,6 +58,7 @@ class MNSEConfig(Section):
         allowed(self.key("theta_estimator"), self.theta_estimator, ("model", "paper", "score"))
         allowed(self.key("objective"), self.objective, ("paper", "joint"))
         allowed(self.key("entropy"), self.entropy, ("inner", "applied"))
+        allowed(self.key("inverse_target"), self.inverse_target, ("stored", "applied"))
         if self.objective == "joint" and self.theta_estimator != "model":
             raise ConfigError(
                 f"{self.key('theta_estimator')}={self.theta_estimator!r} does not fit "

@@ -14,6 +14,7 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
+from mnse_jax.agents.sac.config import actuator_log_slope
 from mnse_jax.agents.sac.losses import ActionFn, LogDetFn, make_sac_losses
 from mnse_jax.config import TrainConfig
 from mnse_jax.core.networks import GaussianPolicy, TwinQ, init_actor_critic, mode, sample_and_log_prob, uniform_action
@@ -63,7 +64,7 @@ def make_sac_parts(config: TrainConfig, obs_size: int, act_size: int, *, soft_ta
         q_net.apply,
         gamma=config.gamma,
         reward_scale=config.reward_scale,
-        target_entropy=config.sac.target_entropy_for(act_size),
+        target_entropy=config.sac.target_entropy_for(act_size, actuator_log_slope(config)),
         soft_target=soft_target,
     )
     critic_step = gradient_update(losses.critic, q_tx)
@@ -150,4 +151,14 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
     def random_act(state: SACState, key: jax.Array, n: int) -> tuple[jax.Array, dict[str, jax.Array]]:
         return uniform_action(key, n, act_size), {}
 
-    return Agent(init=parts.init, act=act, mode=act_mode, random_act=random_act, update=parts.update)
+    from mnse_jax.agents.mnse.measures import make_measures
+
+    measure = make_measures(config, parts.policy_net.apply, 0.0)
+    identity_map = jnp.zeros((act_size, 1), jnp.float32)  # SAC's map: the identity, one linear piece
+
+    def update(state: SACState, batch: Transition, key: jax.Array) -> tuple[SACState, Metrics]:
+        """SAC's step, plus the policy's entropy measures at the new policy (`agents.mnse.measures`)."""
+        state, metrics = parts.update(state, batch, key)
+        return state, {**metrics, **measure(state.policy, batch.obs, identity_map)}
+
+    return Agent(init=parts.init, act=act, mode=act_mode, random_act=random_act, update=update)
