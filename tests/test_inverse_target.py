@@ -29,13 +29,11 @@ def _e_bin_masses(logits: jax.Array, theta: jax.Array, m: int) -> np.ndarray:
     """exp of the converted log mass at each e-bin's centre, per dimension: (A, M)."""
     centres = np.asarray(bin_edges(m))[:-1] + 1.0 / m
     transfer = inverse_target.transfer_matrix(theta, FLOOR, m)
-    rows = []
-    for c in centres:
-        e = jnp.full((1, theta.shape[0]), c, jnp.float32)
-        per_dim = [inverse_target.inner_log_prob_from_applied(logits[:, d : d + 1], e[:, d : d + 1], transfer[d : d + 1])
-                   for d in range(theta.shape[0])]  # fmt: skip
-        rows.append(np.exp(np.concatenate([np.asarray(p) for p in per_dim])))
-    return np.stack(rows, axis=1)
+    one = lambda d, c: inverse_target.inner_log_prob_from_applied(
+        logits[:, d : d + 1], jnp.full((1, 1), c, jnp.float32), transfer[d : d + 1]
+    )[0]  # log mass of the e-bin holding c, dimension d
+    rows = [[float(jnp.exp(one(d, c))) for c in centres] for d in range(theta.shape[0])]
+    return np.asarray(rows)
 
 
 @pytest.mark.parametrize(("n_map", "m"), [(20, 20), (7, 12), (20, 5)])
