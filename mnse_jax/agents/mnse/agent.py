@@ -4,7 +4,9 @@ inverse dynamics model p_inv(e | s, s') fit by maximum likelihood.
 Each update step, on one minibatch (Algorithm 1, lines 8-10):
 1. one maximum-likelihood step of p_inv on (s_t, s_t+1, e_t) (Eq. 11). With `mnse.objective=paper` e_t is the
    stored environment action re-inverted with the current map, f^{-1}(a_t; theta); with `joint` it is the inner
-   action the policy sampled (Algorithm 1, line 6), so that theta cannot gain by re-binning the same a_t;
+   action the policy sampled (Algorithm 1, line 6), so that theta cannot gain by re-binning the same a_t. With
+   `mnse.inverse_target=applied` p_inv is fit on the applied action's bins instead and converted to e's bins through
+   the current map (`inverse_target`);
 2. one step of theta with the updated p_inv. `paper`: the gap term alone, along `mnse.theta_estimator` (`model`:
    pathwise through a learned forward model g(s, a), fit by MSE on the same minibatch first; `paper`: Eq. 13;
    `score`: the full score function). `joint`: Eq. 9, Q(s, f_theta(e)) + w * alpha * gap (w =
@@ -15,7 +17,8 @@ Each update step, on one minibatch (Algorithm 1, lines 8-10):
    term is the inner policy's log pi_i(e|s) (`mnse.entropy=inner`, Theorem 5.1) or the applied action's
    log pi(a|s) = log pi_i(e|s) - log|df/de| (`applied`, Eq. 8). With `mnse.gap_reward` the reward also gets
    alpha * log p_inv.
-docs/mnse.md explains these choices.
+Each update also logs the policy's entropy measures (`measures`) and how far p_inv's fit is behind the map
+(`inverse_target.lag_metrics`). docs/mnse.md explains these choices.
 """
 
 from __future__ import annotations
