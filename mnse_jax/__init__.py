@@ -10,7 +10,9 @@ the host loop), `host` (checkpoints, metrics, signals), `policy` (a trained poli
 """
 
 from mnse_jax.host.cpu_threads import limit_cpu_pool
+from mnse_jax.host.gl_backend import choose_gl_backend
 
+choose_gl_backend()  # before anything imports mujoco, which reads MUJOCO_GL once: see mnse_jax/host/gl_backend.py
 limit_cpu_pool()  # before JAX starts its CPU backend: see mnse_jax/host/cpu_threads.py (a LAPACK deadlock on the CPU)
 
 from mnse_jax import envs, training  # noqa: E402

@@ -9,15 +9,13 @@ it, a still frame (PNG), and an interactive HTML page. Exit statuses as the trai
 
 from __future__ import annotations
 
-import os
+import math
 import sys
 from dataclasses import dataclass
 from pathlib import Path
 
-# MuJoCo picks its OpenGL backend when it is imported: offscreen EGL (Mesa's software renderer on a machine without a
-# GPU) unless the caller chose one (MUJOCO_GL=osmesa, glfw with a display).
-os.environ.setdefault("MUJOCO_GL", "egl")
-
+# MuJoCo's OpenGL backend (offscreen EGL on Linux unless MUJOCO_GL says otherwise) is chosen by `import mnse_jax`,
+# before anything imports mujoco: mnse_jax/host/gl_backend.py.
 from mnse_jax.config import ConfigError
 
 USAGE = """usage: python -m mnse_jax.play RUN_DIR [key=value ...] [stochastic]
@@ -26,7 +24,8 @@ USAGE = """usage: python -m mnse_jax.play RUN_DIR [key=value ...] [stochastic]
   episodes=N     episodes to play, 1..eval_episodes (default 1): those of the run's last evaluation
   stochastic     sample the stochastic policy (default: the deterministic one that evaluation runs)
   steps=T        cut every episode after T steps (default: the run's episode length)
-  every=K        draw every K-th step (default 1); the video plays in real time either way
+  every=K        draw every K-th step (default: 1, or the fewest that keep the video at <= 60 frames per second);
+                 the video plays in real time either way
   width=W height=H   frame size in pixels (default 320 x 240)
   step=S         the checkpoint step to load (default: the newest that restores)
   out=DIR        output folder (default RUN_DIR/play)
@@ -41,7 +40,7 @@ class PlayArgs:
     episodes: int = 1
     stochastic: bool = False
     steps: int | None = None
-    every: int = 1
+    every: int | None = None
     width: int = 320
     height: int = 240
     step: int | None = None
@@ -78,6 +77,14 @@ def parse(argv: list[str]) -> PlayArgs:
     return PlayArgs(**values)  # type: ignore[arg-type]
 
 
+MAX_FPS = 60.0  # what video players show without dropping frames
+
+
+def default_every(dt: float) -> int:
+    """The smallest K for which a frame every K steps of `dt` seconds plays in real time at <= MAX_FPS."""
+    return max(1, math.ceil(round(1.0 / (dt * MAX_FPS), 9)))
+
+
 def play(args: PlayArgs) -> dict[str, Path]:
     """Roll out, render and write; the paths written, by kind ("video", "still", "html")."""
     import jax
@@ -105,11 +112,12 @@ def play(args: PlayArgs) -> dict[str, Path]:
     out = args.out or args.run_dir / "play"
     out.mkdir(parents=True, exist_ok=True)
     stem = out / f"seed{policy.seed}-{kind}"
-    images = list(frames(episodes, title, size=(args.width, args.height), every=args.every, shadows=args.shadows))
-    dt = float(getattr(traced(episodes.env).env, "dt", 0.1))
-    written = {"video": write_video(images, stem, fps=1.0 / (dt * args.every))}
+    dt = float(getattr(traced(episodes.env).env, "dt", 0.1))  # the env's control step, seconds
+    every = args.every or default_every(dt)
+    images = list(frames(episodes, title, size=(args.width, args.height), every=every, shadows=args.shadows))
+    written = {"video": write_video(images, stem, fps=1.0 / (dt * every))}
     written["still"] = stem.with_suffix(".png")
-    Image.fromarray(images[min(len(images) - 1, int(episodes.lengths[0]) // args.every // 2)]).save(written["still"])
+    Image.fromarray(images[min(len(images) - 1, int(episodes.lengths[0]) // every // 2)]).save(written["still"])
     if args.html:
         page = brax_page(episodes.env, episodes, args.libs) if "qpos" in episodes.states else toy_page(episodes, title)
         if page is None:
@@ -117,7 +125,10 @@ def play(args: PlayArgs) -> dict[str, Path]:
         else:
             written["html"] = stem.with_suffix(".html")
             written["html"].write_text(page, encoding="utf-8")
-    print(f"wrote {len(images)} frames: " + ", ".join(str(p) for p in written.values()))
+    print(
+        f"wrote {len(images)} frames at {1.0 / (dt * every):.4g} per second (real time: every {every} of the env's "
+        f"{dt:g} s steps): " + ", ".join(str(p) for p in written.values())
+    )
     if args.html and "x_pos" in episodes.states and args.libs is None:
         print("note: the HTML page loads its viewer scripts from the web (libs=DIR inlines local copies)")
     return written

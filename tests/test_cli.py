@@ -61,7 +61,15 @@ def test_an_unknown_key_is_one_line_that_suggests_the_section_key(key, hint):
     assert proc.returncode == 2 and proc.stdout == ""
     [line] = proc.stderr.splitlines()
     assert line.startswith(f"error: unknown key {key!r}{hint}; allowed: env, actuator, eap,"), line
-    assert line.endswith("or a dotted key of a section (sac, mnse, td3, noveld, minred, ppo; see --help)"), line
+    assert line.endswith("or a section's dotted key (mnse.theta_lr): python -m mnse_jax.train --help lists them"), line
+    assert len(line) < 240, line  # a few suggestions, not every key
+
+
+def test_an_env_in_another_case_gets_a_suggestion():
+    proc = train("env=Ant")
+    assert proc.returncode == 2 and proc.stdout == ""
+    [line] = proc.stderr.splitlines()
+    assert line.startswith("error: env='Ant' is not allowed (did you mean env=ant?); allowed: ant, "), line
 
 
 def test_help_lists_top_level_keys_then_one_block_per_section():

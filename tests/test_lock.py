@@ -38,7 +38,7 @@ def test_a_second_process_is_refused_naming_the_holder(tmp_path, capsys):
     assert json.loads((tmp_path / LOCK_FILE).read_text())["pid"] == child.pid
     with RunLock(tmp_path):
         assert json.loads((tmp_path / LOCK_FILE).read_text())["pid"] == os.getpid()
-    assert (tmp_path / LOCK_FILE).read_text() == ""  # released: record cleared, file kept
+    assert not (tmp_path / LOCK_FILE).exists()  # released: the file removed, no empty run.lock left behind
 
 
 def test_in_process_lock_is_exclusive_and_released_on_error(tmp_path):

@@ -33,7 +33,9 @@ def test_keys_versions_device_and_xla_flags(monkeypatch):
     assert record.keys() == KEYS
     assert record["command"] == "python -m benchmarks.update_cost --out 'a b'"  # quoted: pastes back into a shell
     assert record["xla_flags"] == "--xla_force_host_platform_device_count=1"
-    assert record["versions"].keys() == {"python", "jax", "jaxlib", "brax", "mujoco", "mujoco_mjx", "flax", "optax"}
+    names = {"python", "jax", "jaxlib", "brax", "mujoco", "mujoco_mjx", "flax", "optax", "orbax_checkpoint"}
+    assert record["versions"].keys() == names
+    assert record["versions"]["orbax_checkpoint"] == metadata.version("orbax-checkpoint")
     assert record["versions"]["jax"] == jax.__version__ == metadata.version("jax")
     assert record["versions"]["mujoco_mjx"] == metadata.version("mujoco-mjx")
     assert record["versions"]["python"] == ".".join(map(str, sys.version_info[:3]))

@@ -23,7 +23,7 @@ from matplotlib.figure import Figure
 from mnse_jax.analysis.stats import bootstrap_ci
 from mnse_jax.host.metrics import read_metrics
 
-__all__ = ["curve", "plot_learning_curves", "plot_metric_grid"]
+__all__ = ["curve", "plot_learning_curves", "plot_metric_grid", "plot_run_curves", "seed_curves"]
 
 RunSource = str | Path | Sequence[Mapping[str, Any]]
 _BANDS = ("ci", "minmax", "none")
@@ -145,6 +145,63 @@ def plot_learning_curves(
     ax.set_xlabel(x)
     ax.set_ylabel(y)
     ax.set_title(f"{title or y}\n{_BAND_TEXT[band]}", fontsize=10)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    return _save(fig, out_png)
+
+
+FEW_SEEDS = 3  # up to this many runs: one line per run; more: their mean with a band
+RUN_CURVES = {"train/episode_return": "training episodes", "eval/episode_return": "evaluation (deterministic)"}
+
+
+def seed_curves(records: Sequence[Mapping[str, Any]], *, x: str, y: str) -> tuple[np.ndarray, np.ndarray]:
+    """(xs (T,), values (T, runs)) of metric `y` against `x` per run, over the records holding both (NaN where a
+    run's value is missing); sorted by x."""
+    rows: list[tuple[float, list[float]]] = []
+    for rec in records:
+        if rec.get(y) is None or rec.get(x) is None:
+            continue
+        values = [np.nan if v is None else float(v) for v in np.ravel(np.asarray(rec[y], dtype=object)).tolist()]
+        rows.append((float(np.mean(_values(rec[x]))), values))
+    rows.sort(key=lambda r: r[0])
+    width = max((len(v) for _, v in rows), default=0)
+    values = np.full((len(rows), width), np.nan)  # (T, runs)
+    for t, (_, v) in enumerate(rows):
+        values[t, : len(v)] = v
+    return np.asarray([r[0] for r in rows]), values
+
+
+def plot_run_curves(source: RunSource, out_png: str | Path, *, x: str = "env_steps", title: str = "") -> Path:
+    """A run's `learning_curve.png`: the training and the evaluation episode return against `x`; one line per run
+    (seed) up to FEW_SEEDS runs, else the mean over runs with a 95% bootstrap CI band (min-max without rliable)."""
+    records = _records(source)
+    fig = Figure(figsize=(7.0, 4.5), layout="constrained")
+    ax = fig.add_subplot()
+    runs = 0
+    for (key, what), colour in zip(RUN_CURVES.items(), ("tab:blue", "tab:orange"), strict=True):
+        xs, values = seed_curves(records, x=x, y=key)
+        if xs.size == 0:
+            ax.plot([], [], color=colour, label=f"{what}: no data yet")
+            continue
+        runs = max(runs, values.shape[1])
+        if values.shape[1] <= FEW_SEEDS:
+            for r in range(values.shape[1]):
+                keep = np.isfinite(values[:, r])
+                label = what if values.shape[1] == 1 else f"{what}, run {r}"
+                style = {"marker": "o", "markersize": 3} if keep.sum() <= 20 else {}
+                ax.plot(xs[keep], values[keep, r], color=colour, alpha=1.0 - 0.25 * r, label=label, **style)
+            continue
+        xs_m, mean, low, high, _ = curve(records, x=x, y=key, band="ci")
+        (line,) = ax.plot(xs_m, mean, color=colour, label=f"{what}, mean of {values.shape[1]} runs")
+        ax.fill_between(xs_m, low, high, color=line.get_color(), alpha=0.2, linewidth=0)
+    if runs > FEW_SEEDS:
+        band = "95% bootstrap CI of the mean" if _band("ci") == "ci" else "min-max over runs"
+        shown = f"mean over {runs} runs, band: {band}"
+    else:
+        shown = "one line per run" if runs > 1 else "one run"
+    ax.set_xlabel(x)
+    ax.set_ylabel("episode return")
+    ax.set_title(f"{title + ': ' if title else ''}episode return ({shown})", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     return _save(fig, out_png)

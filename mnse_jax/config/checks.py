@@ -21,9 +21,11 @@ def field_help(default: Any, help: str) -> Any:
 
 
 def allowed(name: str, value: Any, options: tuple[str, ...]) -> None:
-    """ConfigError unless `value` is one of `options`."""
+    """ConfigError unless `value` is one of `options` (naming the option that differs only in case, if one does)."""
     if value not in options:
-        raise ConfigError(f"{name}={value!r} is not allowed; allowed: {', '.join(options)}")
+        same = [o for o in options if isinstance(value, str) and o.lower() == value.lower()]
+        hint = f" (did you mean {name}={same[0]}?)" if same else ""
+        raise ConfigError(f"{name}={value!r} is not allowed{hint}; allowed: {', '.join(options)}")
 
 
 def positive(name: str, value: float, *, zero_ok: bool = False) -> None:

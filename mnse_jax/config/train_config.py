@@ -262,9 +262,10 @@ def field_of(key: str) -> dataclasses.Field:
         return fields[name]
     if key in TOP_FIELDS:
         return TOP_FIELDS[key]
+    first = list(TOP_FIELDS)[:6]
     raise ConfigError(
-        f"unknown key {key!r}{_did_you_mean(key)}; allowed: {', '.join(TOP_FIELDS)}, or a dotted key of a section "
-        f"({', '.join(SECTIONS)}; see --help)"
+        f"unknown key {key!r}{_did_you_mean(key)}; allowed: {', '.join(first)} and {len(TOP_FIELDS) - len(first)} "
+        "more, or a section's dotted key (mnse.theta_lr): python -m mnse_jax.train --help lists them"
     )
 
 

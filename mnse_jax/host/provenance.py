@@ -30,6 +30,7 @@ PACKAGES = {
     "mujoco_mjx": "mujoco-mjx",
     "flax": "flax",
     "optax": "optax",
+    "orbax_checkpoint": "orbax-checkpoint",
 }
 # A copy of the tree without its git metadata (e.g. on a device host) can name its commit here.
 COMMIT_ENV = "MNSE_COMMIT"

@@ -61,9 +61,13 @@ def read_step(run_dir: Path, step: int, names: list[str]) -> Leaves:
     Raises ConfigError if the checkpoint reads but lacks a leaf (another version's run), OSError / ValueError (or
     orbax's errors) if it does not read.
     """
-    path = run_dir / CHECKPOINTS / str(step) / "default"
+    # orbax wants an absolute path: orbax-checkpoint 0.12's metadata of a relative one has no item_metadata
+    path = (run_dir / CHECKPOINTS / str(step) / "default").absolute()
     checkpointer = ocp.PyTreeCheckpointer()
-    saved = {"/".join(k) for k in ocp.tree.to_flat_dict(checkpointer.metadata(path).item_metadata.tree)}
+    item = checkpointer.metadata(path).item_metadata
+    if item is None:
+        raise ValueError(f"checkpoint {step} has no array metadata")
+    saved = {"/".join(k) for k in ocp.tree.to_flat_dict(item.tree)}
     missing = [n for n in names if n not in saved]
     if missing:
         raise ConfigError(
@@ -79,6 +83,11 @@ def read_step(run_dir: Path, step: int, names: list[str]) -> Leaves:
     return {"/".join(k): np.asarray(v) for k, v in ocp.tree.to_flat_dict(restored).items()}
 
 
+def _first_line(err: Exception) -> str:
+    """The first line of an error's message (at most 200 characters), or its type's name."""
+    return (str(err).strip().splitlines() or [type(err).__name__])[0][:200]
+
+
 def restore_policy_leaves(run_dir: Path, names: list[str], *, step: int | None = None) -> Leaves | None:
     """The leaves of checkpoint `step`, or of the newest that reads (None if none does).
 
@@ -88,16 +97,24 @@ def restore_policy_leaves(run_dir: Path, names: list[str], *, step: int | None =
     if step is not None:
         if step not in steps:
             raise ConfigError(f"step={step} is not a checkpoint of {run_dir}; allowed: {steps}")
-        return read_step(run_dir, step, names)
+        try:
+            return read_step(run_dir, step, names)
+        except ConfigError:
+            raise
+        except Exception as err:  # a damaged checkpoint: orbax's errors range from JSON to tensorstore
+            raise ConfigError(
+                f"step={step}: checkpoint {step} in {run_dir / CHECKPOINTS} does not read "
+                f"({_first_line(err)}); allowed: another step of {steps}"
+            ) from err
     for s in reversed(steps):
         try:
             return read_step(run_dir, s, names)
         except ConfigError:
             raise
         except Exception as err:  # orbax raises anything from JSON to tensorstore errors for a damaged step
-            first = (str(err).strip().splitlines() or [type(err).__name__])[0][:200]
             print(
-                f"warning: checkpoint {s} in {run_dir / CHECKPOINTS} does not read ({first}); trying an older one",
+                f"warning: checkpoint {s} in {run_dir / CHECKPOINTS} does not read ({_first_line(err)}); trying an "
+                "older one",
                 file=sys.stderr,
             )
     return None

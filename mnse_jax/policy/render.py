@@ -1,9 +1,9 @@
 """Frames of a rollout: MuJoCo's own offscreen renderer for the physics envs, a 2-D drawing for the toy envs, a side
 panel with the step, the return so far and the actuator's saturated (redundant) share; the video file.
 
-Offscreen rendering needs an OpenGL backend chosen before mujoco is imported: `MUJOCO_GL=egl` (Mesa's software
-EGL on a machine without a GPU: Debian's libegl1 and libegl-mesa0) is what `mnse_jax.play` sets when nothing is set;
-`mnse_jax.config` imports no mujoco, so that setting comes first.
+Offscreen rendering needs an OpenGL backend chosen before mujoco is imported: `import mnse_jax` sets `MUJOCO_GL=egl`
+on Linux when nothing is set (Mesa's software EGL on a machine without a GPU: Debian's libegl1 and libegl-mesa0;
+mnse_jax/host/gl_backend.py). A backend that cannot open a context is one line (`RenderError`), not a traceback.
 """
 
 from __future__ import annotations
@@ -15,10 +15,32 @@ from typing import Any
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
+from mnse_jax.config import ConfigError
 from mnse_jax.policy.rollout import Episodes
 
 PANEL = 200  # width of the text panel beside a frame, pixels
 BACKGROUND = (245, 245, 240)
+
+
+class RenderError(ConfigError):
+    """MuJoCo's renderer cannot open an OpenGL context with this machine's `MUJOCO_GL` backend."""
+
+
+def _renderer(model: Any, size: tuple[int, int]) -> Any:
+    """`mujoco.Renderer` of `size` (width, height); RenderError (one line) where no OpenGL context opens."""
+    import os
+
+    import mujoco
+
+    try:
+        return mujoco.Renderer(model, height=size[1], width=size[0])
+    except Exception as err:  # mujoco.FatalError, ImportError of a backend, GLFW's and EGL's errors
+        first = (str(err).strip().splitlines() or [type(err).__name__])[0][:160]
+        backend = os.environ.get("MUJOCO_GL", "")
+        raise RenderError(
+            f"MUJOCO_GL={backend!r}: MuJoCo cannot open an OpenGL context ({first}); allowed: MUJOCO_GL=egl "
+            "(libegl1 and libegl-mesa0 without a GPU), osmesa (libosmesa6), or glfw with a display"
+        ) from err
 
 
 def mj_model(env: Any) -> Any | None:
@@ -40,7 +62,7 @@ def _mujoco_frames(
     model = _copy_with_body_pos(model, states, i)
     data = mujoco.MjData(model)
     camera = "track" if mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_CAMERA, "track") >= 0 else -1
-    with mujoco.Renderer(model, height=size[1], width=size[0]) as renderer:
+    with _renderer(model, size) as renderer:
         for t in range(n):
             data.qpos[:] = states["qpos"][t, i]
             if "mocap_pos" in states:
@@ -126,7 +148,8 @@ def frames(
 
 
 def write_video(images: list[np.ndarray], path: Path, fps: float) -> Path:
-    """An MP4 (H.264, through the ffmpeg binary that imageio-ffmpeg ships) or, without it, a GIF; the path written."""
+    """An MP4 (H.264, through the ffmpeg binary that imageio-ffmpeg, a dependency, ships) at `fps` frames per second
+    or, where imageio-ffmpeg is missing, a GIF; the path written."""
     try:
         import imageio.v2 as imageio
         import imageio_ffmpeg  # noqa: F401

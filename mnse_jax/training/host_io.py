@@ -50,12 +50,13 @@ def short_return(record: dict[str, Any]) -> str:
 
 
 def plot_curve(run_dir: Path) -> None:
-    """`learning_curve.png` of the run directory's metrics (a note instead without matplotlib)."""
+    """`learning_curve.png` of the run directory's metrics, training and evaluation returns (a note instead without
+    matplotlib)."""
     try:
-        from mnse_jax.analysis.plotting import plot_learning_curves
+        from mnse_jax.analysis.plotting import plot_run_curves
     except ImportError as err:  # matplotlib is optional on headless compute hosts
         print(f"note: no {CURVE_FILE} ({err})")
         return
 
     if read_metrics(run_dir / METRICS_FILE):
-        plot_learning_curves({run_dir.name: run_dir / METRICS_FILE}, run_dir / CURVE_FILE)
+        plot_run_curves(run_dir / METRICS_FILE, run_dir / CURVE_FILE, title=run_dir.name)

@@ -4,9 +4,10 @@ The lock is the kernel's (`fcntl.flock`) on an open file, so it goes away with t
 (return, exception, `kill -9`): a lock file left by a killed run is never stale, the next run takes it over. The
 file records the holder's pid, host and start time, which a second run names in its one-line refusal. On a file
 system without `flock` (some network mounts) the recorded pid and host decide: a live pid on this host holds the
-directory, anything else is stale and taken over. A running run never deletes the file; a start that fails before
-writing anything removes the lock file it created (`training.rundir`), while still holding it, and a run that then
-finds it holds a removed file locks the new one, so two runs never hold two files of the same name.
+directory, anything else is stale and taken over. A running run never deletes the file; releasing the lock removes
+it, while still holding it (so a finished run directory has no `run.lock`), as does a start that fails before
+writing anything (`training.rundir`); a run that then finds it holds a removed file locks the new one, so two runs
+never hold two files of the same name.
 """
 
 from __future__ import annotations
@@ -94,11 +95,13 @@ class RunLock:
         os.pwrite(self._fd, json.dumps(me).encode() + b"\n", 0)
 
     def release(self) -> None:
-        """Drop the lock (idempotent); the holder's record is cleared, the file stays."""
+        """Drop the lock and remove the lock file, while still holding it (idempotent)."""
         if self._fd is None:
             return
         with contextlib.suppress(OSError):  # a read-only or full disk must not hide the error that ended the run
             os.ftruncate(self._fd, 0)
+            if not self._unlinked():  # the file is still the one this lock holds
+                os.unlink(self.path)  # a run that locked it meanwhile re-checks the file it locked
         os.close(self._fd)  # closing releases the flock
         self._fd = None
 

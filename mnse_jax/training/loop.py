@@ -26,6 +26,7 @@ from mnse_jax.host.interrupt import GracefulInterrupt
 from mnse_jax.host.metrics import drop_records_after
 from mnse_jax.host.tensorboard import metrics_writer
 from mnse_jax.policy.files import write_export
+from mnse_jax.policy.network import EXPORT_FILE
 from mnse_jax.training import distributed, guard, rundir, watchdog
 from mnse_jax.training.base import LoopState, Trainer
 from mnse_jax.training.failures import quiet_writes, run_errors, start_errors
@@ -35,11 +36,10 @@ from mnse_jax.training.host_io import (  # noqa: F401 (CURVE_FILE, METRICS_FILE:
     NoWriter,
     host_values,
     plot_curve,
-    progress_bar,
-    short_return,
 )
 from mnse_jax.training.memory import check_fits
 from mnse_jax.training.programs import compile_ahead, parallel_compile_on
+from mnse_jax.training.progress import Progress
 from mnse_jax.training.resume import check_same_run, resumed_config, run_record
 from mnse_jax.training.sharding import Layout
 from mnse_jax.training.stops import EXIT_STALLED, RunStatus
@@ -53,6 +53,20 @@ class RunResult:
     chunks_done: int
     interrupted: bool
     stop_signal: int | None = None  # the signal that interrupted the run (SIGINT, SIGTERM), if it was
+
+
+def plot_map_of_run(run_dir: Path) -> None:
+    """`map.png` of an MNSE run (f_theta per action dimension: `analysis.map_plot`), or a note where it fails."""
+    try:
+        from mnse_jax.analysis.map_plot import MAP_FILE
+        from mnse_jax.analysis.map_plot import plot_map_of_run as plot
+    except ImportError as err:  # matplotlib missing
+        print(f"note: no map.png ({err})")
+        return
+    try:
+        plot(run_dir)
+    except Exception as err:  # a picture must not fail a finished run
+        print(f"note: no {MAP_FILE} ({type(err).__name__}: {err})")
 
 
 def default_run_dir(config: TrainConfig) -> Path:
@@ -141,7 +155,11 @@ def _run(
     run_dir = Path(run_dir or config.run_dir or default_run_dir(config))
     if resume_dir is None:
         rundir.refuse_existing(run_dir)  # before anything is created
-    trainer = trainer or make_trainer(config)
+    progress = Progress(config, enabled=config.progress and distributed.is_primary())
+    if trainer is None:
+        runs = f"{config.num_runs} run{'s' if config.num_runs > 1 else ''}"
+        with progress.phase(f"building envs: {config.env}, {config.num_envs} envs x {runs}"):
+            trainer = make_trainer(config)
     check_fits(config, trainer)  # before anything compiles
     status.run_dir = run_dir
     with rundir.claim(run_dir, primary=distributed.is_primary()):  # a failed start removes what it created
@@ -150,7 +168,7 @@ def _run(
         with start_errors(run_dir):
             ckpt = Checkpointer(run_dir / "checkpoints")
         try:
-            return _run_locked(config, run_dir, resume_dir, max_chunks, trainer, ckpt, stop, status)
+            return _run_locked(config, run_dir, resume_dir, max_chunks, trainer, ckpt, stop, status, progress)
         finally:  # a failed save must not hide the error that ended the run, nor its threads echo it
             with quiet_writes(), contextlib.suppress(Exception):
                 ckpt.close()
@@ -165,6 +183,7 @@ def _run_locked(
     ckpt: Checkpointer,
     stop: GracefulInterrupt,
     status: RunStatus,
+    progress: Progress,
 ) -> RunResult:
     restoring = resume_dir is not None and ckpt.latest_step() is not None
     status.checkpoint = ckpt.latest_step()
@@ -179,9 +198,11 @@ def _run_locked(
         layout.check_resume(ckpt.newest_metadata().get("layout"), resume_dir)
     distributed.barrier("mnse_jax.run: checked")  # every process has read the run directory before process 0 writes
     fns = layout.compile(trainer)
-    if parallel_compile_on(config):
-        skip = ("init", "prefill") if restoring else ()
-        fns = compile_ahead(fns, layout.keys(config), skip=skip, spec=layout.spec)
+    skip = ("init", "prefill") if restoring else ()  # a resumed run never calls them
+    names = [n for n in ("init", "prefill", "chunk", "evaluate") if n not in skip]
+    threads = 4 if parallel_compile_on(config) else 1  # every program compiled before the bar, concurrently or not
+    with progress.compiling(names), guarded("compiling the run's programs"):
+        fns = compile_ahead(fns, layout.keys(config), threads=threads, skip=skip, spec=layout.spec)
     runs = config.num_runs  # the leading axis of every leaf: seeds, times the values of a sweep
     start_chunk = 0
     primary = distributed.is_primary()
@@ -200,14 +221,15 @@ def _run_locked(
     else:  # a new run, or a resumed one that never reached its first checkpoint
         if primary:
             drop_records_after(run_dir / METRICS_FILE, key="chunk", value=0)
-        with guarded("the start-up (initial state and prefill, compiling included)"):
+        random = f" and {config.env_steps_after(0)} random env steps per run" if config.prefill_steps else ""
+        with progress.phase(f"initial state{random}"), guarded("the start-up (initial state and prefill)"):
             state = jax.block_until_ready(fns.prefill(layout.commit(fns.init(layout.keys(config)))))
     with start_errors(run_dir), whole_writes():
         if primary:
             save_config(config.replace(resume=None), run_dir / CONFIG_FILE)  # only once the state is known to fit it
             layout.write(run_dir)
         writer = metrics_writer(run_dir / METRICS_FILE, config) if primary else NoWriter()
-    bar = progress_bar(config, config.env_steps_after(start_chunk)) if primary else None
+    progress.start(start_chunk)
     saved_layout = {"layout": layout.record(), "config": run_record(config)}  # what a resume compares
     labels = config.run_labels  # run_seed, run_eap, ...: the same in every row
     interrupted = False
@@ -219,10 +241,12 @@ def _run_locked(
             for chunk in range(start_chunk, config.num_chunks):
                 if max_chunks is not None and chunk - start_chunk >= max_chunks:
                     break
-                with guarded(f"chunk {chunk + 1}" + (" (compiling included)" if chunk == start_chunk else "")):
+                chunk_start = time.perf_counter()
+                with guarded(f"chunk {chunk + 1}"):
                     state, metrics = fns.chunk(state)
                     record = {"chunk": chunk + 1, **host_values(layout.host_metrics(metrics), runs)}
                 now = time.perf_counter()
+                eval_s = None
                 record["env_steps"] = config.env_steps_after(chunk + 1)
                 record["env_steps_per_s"] = config.chunk_env_steps * runs / (now - last_time)
                 record["time_s"] = now - start_time
@@ -230,14 +254,13 @@ def _run_locked(
                 if (chunk + 1) % config.chunks_per_eval == 0 or last:
                     with guarded(f"the evaluation after chunk {chunk + 1}"):
                         record.update(host_values(layout.host_metrics(fns.evaluate(state)), runs))
+                    eval_s = time.perf_counter() - now
                 diverged = guard.mark(record, runs)
                 with whole_writes():
                     writer.write({"chunk": chunk + 1, **labels, **record})
                 guard.stop_if_diverged(diverged, record, run_dir, ckpt.latest_step(), config.run_labels)
                 chunks_done = status.chunks_done = chunk + 1
-                if bar is not None:
-                    bar.update(config.chunk_env_steps)
-                    bar.set_postfix(sps=f"{record['env_steps_per_s']:.0f}", ret=short_return(record))
+                progress.chunk_done(record, now - chunk_start, eval_s)
                 interrupted = distributed.any_process(stop.requested)  # every process stops at the same chunk
                 if (chunk + 1) % config.chunks_per_checkpoint == 0 or last or interrupted:
                     meta = {"chunk": chunk + 1, "env_steps": record["env_steps"], **saved_layout}
@@ -255,10 +278,11 @@ def _run_locked(
                 write_export(run_dir, trainer, layout.real_runs(state))
     finally:
         stop.graceful, stop.startup = False, status.closing_line  # nothing left to finish: a signal exits at once
-        if bar is not None:
-            bar.close()
+        progress.close()
     if primary:
         plot_curve(run_dir)
+        if config.algo == "mnse" and (run_dir / EXPORT_FILE).is_file():
+            plot_map_of_run(run_dir)
     return RunResult(
         run_dir=run_dir,
         state=layout.real_runs(state),
