@@ -106,3 +106,21 @@ def test_the_preset_applies_only_the_sections_of_the_algorithm():
     mnse = parse_args(["preset=smoke", "algo=mnse"])
     assert mnse.mnse.inverse_hidden == (64, 64) and mnse.sac.alpha_lr == 1e-3
     assert parse_args(["preset=smoke", "algo=td3"]).sac.alpha_lr == 3e-4  # td3 does not read sac
+
+
+@pytest.mark.parametrize("preset", ["smoke", "paper", "throughput"])
+def test_help_says_what_each_preset_sets(preset):
+    """The keys --help lists for a preset, typed after `preset=fast`, give the preset's configuration."""
+    from mnse_jax.config.cli import parse_args, preset_lines
+    from mnse_jax.config.train_config import TrainConfig
+
+    lines = preset_lines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(f"  {preset}:"))
+    text = lines[start].split(":", 1)[1]
+    for line in lines[start + 1 :]:
+        if not line.startswith(" " * 14):
+            break
+        text += " " + line
+    typed = parse_args(["preset=fast", *text.split()])
+    assert typed.replace(preset=preset) == TrainConfig.from_preset(preset)
+    assert f"  {preset}:" in help_text()

@@ -302,3 +302,61 @@ def test_the_brax_page_shows_the_ant_in_chromium(tmp_path: Path) -> None:
     page.write_text(brax_html(mjcf.load_model(model), frames, libs))
     image = _screenshot(page, tmp_path)
     assert _shows_a_scene(image)
+
+
+def _no_fallback(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Make reading `policy.msgpack` fail: what loads from here on loads from the checkpoint."""
+    import mnse_jax.policy.files as files
+
+    def refuse(*args: object, **kwargs: object) -> None:
+        raise AssertionError("the policy.msgpack fallback was taken on an intact checkpoint")
+
+    monkeypatch.setattr(files, "read_export", refuse)
+
+
+@pytest.mark.parametrize("form", ["relative", "absolute", "relative with step"])
+def test_an_intact_checkpoint_reads_from_a_relative_or_absolute_run_dir(
+    form: str, run_dir: Path, policies: dict, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    """The way users type it (`runs/NAME`) and absolute: the checkpoint itself is read (no warning, no fallback),
+    and the policy equals the one the export holds."""
+    from mnse_jax import load_policy
+    from mnse_jax.policy.files import checkpoint_steps
+
+    monkeypatch.chdir(run_dir.parent)
+    _no_fallback(monkeypatch)
+    path = run_dir if form == "absolute" else Path(run_dir.name)
+    step = checkpoint_steps(run_dir)[-1] if "step" in form else None
+    policy = load_policy(path, seed=1, step=step)
+    assert capsys.readouterr().err == ""
+    expected = policies[1].leaves
+    assert policy.leaves.keys() == expected.keys()
+    for name, leaf in policy.leaves.items():
+        np.testing.assert_array_equal(leaf, expected[name], err_msg=name)
+
+
+def test_play_from_a_relative_run_dir_and_a_damaged_step_is_one_line(
+    run_dir: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture
+) -> None:
+    from mnse_jax.play import main
+    from mnse_jax.policy.files import checkpoint_steps
+
+    copy = tmp_path / "runs" / "copy"
+    shutil.copytree(run_dir, copy, ignore=shutil.ignore_patterns("play", "tensorboard"))
+    monkeypatch.chdir(tmp_path)
+    _no_fallback(monkeypatch)
+    steps = checkpoint_steps(copy)
+    assert main(["runs/copy", "steps=5", "html=false", f"step={steps[0]}"]) == 0
+    assert "warning" not in capsys.readouterr().err
+    (copy / "checkpoints" / str(steps[0]) / "default" / "_METADATA").write_text("{")  # damaged
+    assert main(["runs/copy", "steps=5", "html=false", f"step={steps[0]}"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err.startswith(f"error: step={steps[0]}: checkpoint {steps[0]} in ") and "\n" not in err, err
+
+
+def test_the_default_stride_keeps_videos_real_time_at_60_fps_at_most() -> None:
+    from mnse_jax.play import default_every
+
+    for dt, every in [(0.1, 1), (1 / 60, 1), (0.01, 2), (0.008, 3), (0.002, 9), (1 / 120, 2)]:
+        assert default_every(dt) == every, dt
+        assert 1 / (dt * every) <= 60 + 1e-9 and (every == 1 or 1 / (dt * (every - 1)) > 60)

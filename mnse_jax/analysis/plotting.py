@@ -23,7 +23,7 @@ from matplotlib.figure import Figure
 from mnse_jax.analysis.stats import bootstrap_ci
 from mnse_jax.host.metrics import read_metrics
 
-__all__ = ["curve", "plot_learning_curves", "plot_metric_grid", "plot_run_curves", "seed_curves"]
+__all__ = ["curve", "plot_learning_curves", "plot_metric_grid", "plot_run_curves", "run_curves_figure", "seed_curves"]
 
 RunSource = str | Path | Sequence[Mapping[str, Any]]
 _BANDS = ("ci", "minmax", "none")
@@ -172,9 +172,13 @@ def seed_curves(records: Sequence[Mapping[str, Any]], *, x: str, y: str) -> tupl
 
 
 def plot_run_curves(source: RunSource, out_png: str | Path, *, x: str = "env_steps", title: str = "") -> Path:
-    """A run's `learning_curve.png`: the training and the evaluation episode return against `x`; one line per run
-    (seed) up to FEW_SEEDS runs, else the mean over runs with a 95% bootstrap CI band (min-max without rliable)."""
-    records = _records(source)
+    """A run's `learning_curve.png` (`run_curves_figure`); returns the PNG path."""
+    return _save(run_curves_figure(_records(source), x=x, title=title), out_png)
+
+
+def run_curves_figure(records: Sequence[Mapping[str, Any]], *, x: str = "env_steps", title: str = "") -> Figure:
+    """The training and the evaluation episode return against `x`: one line per run (seed) up to FEW_SEEDS runs,
+    else the mean over runs with a 95% bootstrap CI band (min-max without rliable)."""
     fig = Figure(figsize=(7.0, 4.5), layout="constrained")
     ax = fig.add_subplot()
     runs = 0
@@ -204,7 +208,7 @@ def plot_run_curves(source: RunSource, out_png: str | Path, *, x: str = "env_ste
     ax.set_title(f"{title + ': ' if title else ''}episode return ({shown})", fontsize=10)
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
-    return _save(fig, out_png)
+    return fig
 
 
 def plot_metric_grid(

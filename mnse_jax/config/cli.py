@@ -62,6 +62,30 @@ def _field_lines(key: str, f: dataclasses.Field) -> list[str]:
     return [f"{head:<34}{wrapped[0]}", *(f"{'':<34}{w}" for w in wrapped[1:])]
 
 
+def _shown(value: Any) -> str:
+    """A preset's value as it would be typed on the command line."""
+    if isinstance(value, tuple | list):
+        return "[" + ",".join(_shown(v) for v in value) + "]"
+    if value is None or isinstance(value, bool):
+        return {None: "null", True: "true", False: "false"}[value]
+    return str(value)
+
+
+def preset_lines(width: int = 104) -> list[str]:
+    """One wrapped entry per preset: the `key=value`s it sets (a section's keys dotted); `fast` sets none."""
+    lines = []
+    for name, values in PRESETS.items():
+        pairs = []
+        for key, value in values.items():
+            if isinstance(value, dict):
+                pairs += [f"{key}.{k}={_shown(v)}" for k, v in value.items()]
+            else:
+                pairs.append(f"{key}={_shown(value)}")
+        text = " ".join(pairs) or "nothing: every key at its default"
+        lines += textwrap.wrap(text, width, initial_indent=f"  {name + ':':<12}", subsequent_indent=" " * 14)
+    return lines
+
+
 def help_text() -> str:
     """Every key with its type, default and meaning: the top-level keys, then one block per section."""
     lines = [
@@ -70,6 +94,9 @@ def help_text() -> str:
         "Train SAC, MNSE or a baseline on a Brax/MJX environment with a nonlinear actuator, e.g.",
         "  python -m mnse_jax.train env=ant eap=0.4 algo=mnse seeds=3 mnse.theta_lr=1e-4",
         f"Presets ({', '.join(PRESETS)}) set several keys at once; keys given after them win.",
+        "",
+        "presets (preset=NAME sets, before the other keys):",
+        *preset_lines(),
         "",
         "keys:",
     ]

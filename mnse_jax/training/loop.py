@@ -12,6 +12,7 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -158,7 +159,8 @@ def _run(
     progress = Progress(config, enabled=config.progress and distributed.is_primary())
     if trainer is None:
         runs = f"{config.num_runs} run{'s' if config.num_runs > 1 else ''}"
-        with progress.phase(f"building envs: {config.env}, {config.num_envs} envs x {runs}"):
+        with progress.phase(f"building envs: {config.env}, {config.num_envs} envs x {runs}"), warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "Brax System, piplines", UserWarning)  # brax's notice, every run
             trainer = make_trainer(config)
     check_fits(config, trainer)  # before anything compiles
     status.run_dir = run_dir

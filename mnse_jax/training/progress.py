@@ -61,10 +61,13 @@ def mean_return(record: dict[str, Any], key: str) -> str:
 class Progress:
     """The start lines and the bar of one run; every method does nothing when `enabled` is false."""
 
-    def __init__(self, config: TrainConfig, *, enabled: bool, out: TextIO | None = None) -> None:
+    def __init__(
+        self, config: TrainConfig, *, enabled: bool, out: TextIO | None = None, bar_out: TextIO | None = None
+    ) -> None:
         self.config = config
         self.enabled = enabled
-        self.out = out or sys.stdout
+        self.out = out or sys.stdout  # the start lines
+        self.bar_out = bar_out or sys.stderr  # the bar, as tqdm's default
         self._bar: Any = None
         self._chunk_s: list[float] = []
         self._eval_s: list[float] = []
@@ -76,7 +79,7 @@ class Progress:
         if not self.enabled:
             return
         if self._bar is not None:
-            self._bar.write(line, file=self.out)
+            self._bar.write(line, file=self.out)  # tqdm clears and redraws the bar around it
         else:
             print(line, file=self.out, flush=True)
 
@@ -143,21 +146,23 @@ class Progress:
             total=self.config.total_env_steps,
             initial=self.config.env_steps_after(start_chunk),
             dynamic_ncols=True,
+            file=self.bar_out,
             bar_format="{percentage:3.0f}%|{bar}| {n}/{total} env steps [{elapsed}{postfix}]",
-            postfix=self._postfix(),
+            postfix=self.status(),
         )
 
-    def _postfix(self) -> str:
+    def status(self) -> str:
+        """The text after the bar: ETA, speed, the latest training and evaluation returns."""
         if self._chunk_s:
             chunk = float(np.mean(self._chunk_s))
-            due = self._evals_due()
+            due = self.evals_due()
             eta = clock(self._chunks_left * chunk + due * (float(np.mean(self._eval_s)) if self._eval_s else 0.0))
             speed = f"{self.config.chunk_env_steps / chunk:.0f} steps/s"
         else:
             eta, speed = "?", "? steps/s"
         return f"eta {eta}, {speed}, train_ret {self._train_ret}, eval_ret {self._eval_ret}"
 
-    def _evals_due(self) -> int:
+    def evals_due(self) -> int:
         """Evaluations still to come: every `chunks_per_eval` chunks and after the last."""
         c, left = self.config, self._chunks_left
         if left <= 0:
@@ -175,7 +180,7 @@ class Progress:
             self._eval_ret = mean_return(record, "eval/episode_return")
         self._train_ret = mean_return(record, "train/episode_return")
         self._chunks_left -= 1
-        self._bar.set_postfix_str(self._postfix(), refresh=False)
+        self._bar.set_postfix_str(self.status(), refresh=False)
         self._bar.update(self.config.chunk_env_steps)
 
     def close(self) -> None:
