@@ -60,7 +60,9 @@ def parse(argv: list[str]) -> PlayArgs:
     values: dict[str, object] = {"run_dir": Path(argv[0])}
     for arg in argv[1:]:
         key, sep, value = arg.partition("=")
-        if key == "stochastic" and value in ("", "true", "false"):
+        if key == "stochastic":
+            if value not in ("", "true", "false"):
+                raise ConfigError(f"stochastic={value!r} is not allowed; allowed: stochastic, stochastic=true, false")
             values["stochastic"] = value != "false"
         elif not sep or key not in PlayArgs.__dataclass_fields__ or key == "run_dir":
             raise ConfigError(f"argument {arg!r} is not allowed; see --help for the keys")
@@ -85,6 +87,26 @@ def default_every(dt: float) -> int:
     return max(1, math.ceil(round(1.0 / (dt * MAX_FPS), 9)))
 
 
+def check_folders(out: Path, libs: Path | None) -> None:
+    """Create `out` (ConfigError naming it where it cannot be a folder); ConfigError unless `libs` holds the
+    viewer's scripts."""
+    from mnse_jax.policy.viewer import LIB_FILES
+
+    if libs is not None:
+        missing = [f for f in LIB_FILES if not (libs / f).is_file()]
+        if missing:
+            raise ConfigError(
+                f"libs={str(libs)!r} lacks {', '.join(missing)}; allowed: a folder with {', '.join(LIB_FILES)} "
+                "(tools/viewer_libs.sh)"
+            )
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise ConfigError(
+            f"out={str(out)!r} cannot be created as a folder ({err.strerror or err}); allowed: a writable folder"
+        ) from err
+
+
 def play(args: PlayArgs) -> dict[str, Path]:
     """Roll out, render and write; the paths written, by kind ("video", "still", "html")."""
     import jax
@@ -96,6 +118,8 @@ def play(args: PlayArgs) -> dict[str, Path]:
     from mnse_jax.policy.rollout import rollout
     from mnse_jax.policy.viewer import brax_page, toy_page
 
+    out = args.out or args.run_dir / "play"
+    check_folders(out, args.libs if args.html else None)  # before the rollout: a bad folder is known at once
     policy = load_policy(args.run_dir, seed=args.seed, step=args.step)
     config = policy.config
     if not 1 <= args.episodes <= config.eval_episodes:
@@ -109,8 +133,6 @@ def play(args: PlayArgs) -> dict[str, Path]:
             f"episode {i} (seed {policy.seed}, {kind}): return {episodes.returns[i]:.2f} in {episodes.lengths[i]} "
             f"steps, saturated share {100 * episodes.redundant_share(i):.1f}%"
         )
-    out = args.out or args.run_dir / "play"
-    out.mkdir(parents=True, exist_ok=True)
     stem = out / f"seed{policy.seed}-{kind}"
     dt = float(getattr(traced(episodes.env).env, "dt", 0.1))  # the env's control step, seconds
     every = args.every or default_every(dt)

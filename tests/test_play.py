@@ -188,6 +188,9 @@ def test_play_stochastic_samples_other_episodes(run_dir: Path, tmp_path: Path, c
         "another configuration",
         "bad key",
         "bad number",
+        "bad stochastic",
+        "out is a file",
+        "libs missing",
     ],
 )
 def test_bad_input_is_one_line_and_status_2(
@@ -212,6 +215,13 @@ def test_bad_input_is_one_line_and_status_2(
         argv = [str(run_dir), "colour=red"]
     elif case == "bad number":
         argv = [str(run_dir), "episodes=many"]
+    elif case == "bad stochastic":
+        argv = [str(run_dir), "stochastic=maybe"]
+    elif case == "out is a file":
+        target.write_text("")
+        argv = [str(run_dir), f"out={target}"]
+    elif case == "libs missing":
+        argv = [str(run_dir), f"libs={tmp_path / 'nowhere'}"]
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert err.startswith("error: ") and "\n" not in err, err

@@ -7,8 +7,11 @@ temporary folders): the committed steps are listed from the folder names and eac
 
 from __future__ import annotations
 
+import contextlib
+import logging
 import os
 import sys
+from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +58,18 @@ def _nested(names: list[str], value: Any) -> dict[str, Any]:
     return tree
 
 
+@contextlib.contextmanager
+def _quiet_absl() -> Iterator[None]:
+    """absl's (orbax's) warnings off for the block; errors still show."""
+    absl = logging.getLogger("absl")
+    level = absl.level
+    absl.setLevel(logging.ERROR)
+    try:
+        yield
+    finally:
+        absl.setLevel(level)
+
+
 def read_step(run_dir: Path, step: int, names: list[str]) -> Leaves:
     """The leaves `names` of checkpoint `step`, as numpy arrays (the rest of the checkpoint stays on disk).
 
@@ -64,7 +79,8 @@ def read_step(run_dir: Path, step: int, names: list[str]) -> Leaves:
     # orbax wants an absolute path: orbax-checkpoint 0.12's metadata of a relative one has no item_metadata
     path = (run_dir / CHECKPOINTS / str(step) / "default").absolute()
     checkpointer = ocp.PyTreeCheckpointer()
-    item = checkpointer.metadata(path).item_metadata
+    with _quiet_absl():  # "Metadata file does not exist": the step's metadata sits one folder up, unread here
+        item = checkpointer.metadata(path).item_metadata
     if item is None:
         raise ValueError(f"checkpoint {step} has no array metadata")
     saved = {"/".join(k) for k in ocp.tree.to_flat_dict(item.tree)}
@@ -79,7 +95,8 @@ def read_step(run_dir: Path, step: int, names: list[str]) -> Leaves:
         restore_args=_nested(names, ocp.RestoreArgs(restore_type=np.ndarray)),
         partial_restore=True,
     )
-    restored = checkpointer.restore(path, args=args)
+    with _quiet_absl():
+        restored = checkpointer.restore(path, args=args)
     return {"/".join(k): np.asarray(v) for k, v in ocp.tree.to_flat_dict(restored).items()}
 
 

@@ -8,6 +8,7 @@ mnse_jax/host/gl_backend.py). A backend that cannot open a context is one line (
 
 from __future__ import annotations
 
+import warnings
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -161,7 +162,9 @@ def write_video(images: list[np.ndarray], path: Path, fps: float) -> Path:
     path = path.with_suffix(".mp4")
     h, w = images[0].shape[:2]
     pad = lambda f: np.pad(f, ((0, -h % 16), (0, -w % 16), (0, 0)), constant_values=245)  # H.264 wants 16 px blocks
-    with imageio.get_writer(path, fps=fps, codec="libx264", quality=7, macro_block_size=16) as writer:
-        for f in images:
-            writer.append_data(pad(f))
+    with warnings.catch_warnings():  # JAX's os.fork() warning: imageio-ffmpeg starts ffmpeg, which execs at once
+        warnings.filterwarnings("ignore", r"os\.fork\(\) was called", RuntimeWarning)
+        with imageio.get_writer(path, fps=fps, codec="libx264", quality=7, macro_block_size=16) as writer:
+            for f in images:
+                writer.append_data(pad(f))
     return path
