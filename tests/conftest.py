@@ -8,9 +8,8 @@ import tempfile
 import jax
 import pytest
 
-# MuJoCo picks its OpenGL backend when it is imported: offscreen EGL (Mesa's software renderer without a GPU) for the
-# rendering tests, as `mnse_jax.play` does.
-os.environ.setdefault("MUJOCO_GL", "egl")
+# No MUJOCO_GL here: `import mnse_jax` chooses MuJoCo's OpenGL backend itself (mnse_jax/host/gl_backend.py), and the
+# rendering tests check that choice as a user gets it.
 
 _CACHE = os.environ.get("MNSE_TEST_XLA_CACHE") or os.path.join(tempfile.gettempdir(), "mnse_jax_xla_cache")
 jax.config.update("jax_compilation_cache_dir", _CACHE)

@@ -1,4 +1,5 @@
-"""The host loop's small helpers: metrics to Python numbers, the progress bar, the learning curve, the file names."""
+"""The host loop's small helpers: metrics to Python numbers, the learning curve, the file names (the progress bar:
+`training.progress`)."""
 
 from __future__ import annotations
 
@@ -9,7 +10,6 @@ from typing import Any
 import jax
 import numpy as np
 
-from mnse_jax.config import TrainConfig
 from mnse_jax.host.metrics import read_metrics
 
 METRICS_FILE = "metrics.jsonl"
@@ -25,28 +25,11 @@ def host_values(metrics: dict[str, jax.Array], runs: int) -> dict[str, Any]:
     return out
 
 
-def progress_bar(config: TrainConfig, initial: int) -> Any:
-    """A tqdm bar over the run's env steps, or None with `progress=false`."""
-    if not config.progress:
-        return None
-    from tqdm.auto import tqdm
-
-    return tqdm(total=config.total_env_steps, initial=initial, unit="step", unit_scale=True, dynamic_ncols=True)
-
-
 class NoWriter(contextlib.nullcontext):
     """The metrics writer of a process other than 0: every process computes the rows, process 0 writes them."""
 
     def write(self, record: dict[str, Any]) -> None:
         pass
-
-
-def short_return(record: dict[str, Any]) -> str:
-    """The mean return of a metrics row for the progress bar (evaluation first), or "-"."""
-    value = record.get("eval/episode_return", record.get("train/episode_return"))
-    if value is None:
-        return "-"
-    return f"{float(np.nanmean(np.asarray(value, dtype=float))):.1f}"
 
 
 def plot_curve(run_dir: Path) -> None:
