@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import sys
+import warnings
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -163,7 +164,9 @@ def main(argv: list[str] | None = None) -> int:
         print(USAGE)
         return 0
     try:
-        play(parse(argv))
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "Brax System, piplines", UserWarning)  # brax's notice, every env
+            play(parse(argv))
     except (ConfigError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
