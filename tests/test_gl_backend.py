@@ -23,11 +23,7 @@ def test_egl_on_linux_where_unset_and_a_set_value_kept() -> None:
 
 
 def test_import_mnse_jax_sets_the_backend_before_mujoco_reads_it() -> None:
-    code = (
-        "import sys, os\n"
-        "import mnse_jax, mujoco\n"
-        "print(os.environ.get('MUJOCO_GL'), mujoco.GLContext.__module__)"
-    )
+    code = "import sys, os\nimport mnse_jax, mujoco\nprint(os.environ.get('MUJOCO_GL'), mujoco.GLContext.__module__)"
     env = {k: v for k, v in os.environ.items() if k != "MUJOCO_GL"}
     proc = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
