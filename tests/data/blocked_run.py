@@ -16,7 +16,7 @@ import numpy as np
 
 from mnse_jax.host.checkpoint import Checkpointer
 from mnse_jax.train import main
-from mnse_jax.training.sharding import Layout
+from mnse_jax.training import loop
 
 WHERE, AFTER = sys.argv[1], int(sys.argv[2])
 _calls = [0]
@@ -62,13 +62,13 @@ if WHERE == "save":
         return real_save(self, *args, **kwargs)
 
     Checkpointer.save = save
-else:
-    real_compile = Layout.compile
+else:  # the host loop compiles every program ahead (`compile_ahead`), then calls the executables: wrap those
+    real_ahead = loop.compile_ahead
 
-    def compile_blocked(self: Layout, trainer: Any) -> Any:
-        fns = real_compile(self, trainer)
-        return dataclasses.replace(fns, **{WHERE: _blocking(getattr(fns, WHERE))})
+    def compile_blocked(fns: Any, *args: Any, **kwargs: Any) -> Any:
+        compiled = real_ahead(fns, *args, **kwargs)
+        return dataclasses.replace(compiled, **{WHERE: _blocking(getattr(compiled, WHERE))})
 
-    Layout.compile = compile_blocked
+    loop.compile_ahead = compile_blocked
 
 sys.exit(main(sys.argv[3:]))
