@@ -14,7 +14,9 @@ from mnse_jax.host.interrupt import install_for_commands
 install_for_commands()  # python -m mnse_jax.train / play: a signal during the imports below is one line, not lost
 
 from mnse_jax.host.cpu_threads import limit_cpu_pool  # noqa: E402
+from mnse_jax.host.gl_backend import choose_gl_backend  # noqa: E402
 
+choose_gl_backend()  # before anything imports mujoco, which reads MUJOCO_GL once: see mnse_jax/host/gl_backend.py
 limit_cpu_pool()  # before JAX starts its CPU backend: see mnse_jax/host/cpu_threads.py (a LAPACK deadlock on the CPU)
 
 from mnse_jax import envs, training  # noqa: E402

@@ -62,7 +62,15 @@ def test_an_unknown_key_is_one_line_that_suggests_the_section_key(key, hint):
     assert proc.returncode == 2 and proc.stdout == ""
     [line] = proc.stderr.splitlines()
     assert line.startswith(f"error: unknown key {key!r}{hint}; allowed: env, actuator, eap,"), line
-    assert line.endswith("or a dotted key of a section (sac, mnse, td3, noveld, minred, ppo; see --help)"), line
+    assert line.endswith("or a section's dotted key (mnse.theta_lr): python -m mnse_jax.train --help lists them"), line
+    assert len(line) < 240, line  # a few suggestions, not every key
+
+
+def test_an_env_in_another_case_gets_a_suggestion():
+    proc = train("env=Ant")
+    assert proc.returncode == 2 and proc.stdout == ""
+    [line] = proc.stderr.splitlines()
+    assert line.startswith("error: env='Ant' is not allowed (did you mean env=ant?); allowed: ant, "), line
 
 
 def test_help_lists_top_level_keys_then_one_block_per_section():
@@ -99,3 +107,21 @@ def test_the_preset_applies_only_the_sections_of_the_algorithm():
     mnse = parse_args(["preset=smoke", "algo=mnse"])
     assert mnse.mnse.inverse_hidden == (64, 64) and mnse.sac.alpha_lr == 1e-3
     assert parse_args(["preset=smoke", "algo=td3"]).sac.alpha_lr == 3e-4  # td3 does not read sac
+
+
+@pytest.mark.parametrize("preset", ["smoke", "paper", "throughput"])
+def test_help_says_what_each_preset_sets(preset):
+    """The keys --help lists for a preset, typed after `preset=fast`, give the preset's configuration."""
+    from mnse_jax.config.cli import parse_args, preset_lines
+    from mnse_jax.config.train_config import TrainConfig
+
+    lines = preset_lines()
+    start = next(i for i, line in enumerate(lines) if line.startswith(f"  {preset}:"))
+    text = lines[start].split(":", 1)[1]
+    for line in lines[start + 1 :]:
+        if not line.startswith(" " * 14):
+            break
+        text += " " + line
+    typed = parse_args(["preset=fast", *text.split()])
+    assert typed.replace(preset=preset) == TrainConfig.from_preset(preset)
+    assert f"  {preset}:" in help_text()
