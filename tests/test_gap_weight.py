@@ -9,6 +9,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from batches import random_batch
 
 from mnse_jax.agents.mnse import losses as mnse
 
@@ -81,22 +82,13 @@ def test_q_only_agent_update_logs_the_gradient_terms_and_moves_theta() -> None:
     """The agent with w = 0: theta moves (the Q term), the gap term's gradient is still measured."""
     from mnse_jax.agents.mnse.agent import make_agent
     from mnse_jax.config import TrainConfig
-    from mnse_jax.core.types import Transition
 
     config = TrainConfig.from_preset(
         "smoke", env="pointmass", algo="mnse", hidden=(16,), **{"mnse.inverse_hidden": (16,), "mnse.gap_weight": 0.0}
     )
     agent = make_agent(config, 3, 2)
     state = agent.init(jax.random.PRNGKey(0))
-    rng = np.random.default_rng(1)
-    batch = Transition(
-        obs=jnp.asarray(rng.normal(size=(32, 3)), jnp.float32),
-        action=jnp.asarray(rng.uniform(-0.9, 0.9, size=(32, 2)), jnp.float32),
-        reward=jnp.zeros(32),
-        discount=jnp.ones(32),
-        next_obs=jnp.asarray(rng.normal(size=(32, 3)), jnp.float32),
-        extras={"e": jnp.asarray(rng.uniform(-0.9, 0.9, size=(32, 2)), jnp.float32)},
-    )
+    batch = random_batch(32, 3, 2)
     new, metrics = jax.jit(agent.update)(state, batch, jax.random.PRNGKey(3))
     for key in ("theta_grad_q_norm", "theta_grad_gap_norm", "theta_grad_cosine"):
         assert np.isfinite(float(metrics[key])), key

@@ -17,6 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 import pytest
+from batches import random_batch
 from jax.scipy.stats import norm
 
 from mnse_jax.agents.mnse import action_map as am
@@ -247,7 +248,6 @@ def test_agent_fits_p_inv_on_the_inner_action_its_objective_names(objective: str
     under the current map. The batch's stored e differs from f^{-1}(a), so the two cannot be confused."""
     from mnse_jax.agents.mnse.agent import make_agent as make_mnse
     from mnse_jax.config import TrainConfig
-    from mnse_jax.core.types import Transition
 
     config = TrainConfig.from_preset(
         "smoke", algo="mnse", env="onestep", hidden=(16,), **{"mnse.objective": objective, "mnse.inverse_hidden": [16]}
@@ -255,15 +255,7 @@ def test_agent_fits_p_inv_on_the_inner_action_its_objective_names(objective: str
     agent = make_mnse(config, 3, 2)
     state = agent.init(jax.random.PRNGKey(0))
     state = state.replace(theta=jnp.asarray(np.random.default_rng(0).normal(size=(2, M)), jnp.float32))
-    rng = np.random.default_rng(1)
-    batch = Transition(
-        obs=jnp.asarray(rng.normal(size=(32, 3)), jnp.float32),
-        action=jnp.asarray(rng.uniform(-0.9, 0.9, size=(32, 2)), jnp.float32),
-        reward=jnp.zeros(32),
-        discount=jnp.ones(32),
-        next_obs=jnp.asarray(rng.normal(size=(32, 3)), jnp.float32),
-        extras={"e": jnp.asarray(rng.uniform(-0.9, 0.9, size=(32, 2)), jnp.float32)},
-    )
+    batch = random_batch(32, 3, 2)
     _, metrics = jax.jit(agent.update)(state, batch, jax.random.PRNGKey(3))
     net = inv.InverseDynamics(2, M, (16,), jax.nn.relu)
     logits = net.apply(state.inverse, batch.obs, batch.next_obs)

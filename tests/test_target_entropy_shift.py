@@ -9,9 +9,9 @@ import subprocess
 import sys
 
 import jax
-import jax.numpy as jnp
 import numpy as np
 import pytest
+from batches import random_batch
 
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.envs.actuators import oracle_log_slope, oracle_map, redundant_mask
@@ -41,7 +41,6 @@ def test_ant_at_eap_04_targets_minus_15_33_in_the_temperature_loss() -> None:
     """-8 + 8 ln 0.4 = -15.33 for ant; the built agent's alpha loss is -alpha (mean log pi + target)."""
     from mnse_jax.agents.sac.agent import make_agent
     from mnse_jax.agents.sac.config import actuator_log_slope
-    from mnse_jax.core.types import Transition
 
     config = _sac(env="ant", actuator="saturation", eap=0.4, hidden=(16,), **{"sac.target_entropy_shift": "actuator"})
     target = config.sac.target_entropy_for(8, actuator_log_slope(config))
@@ -56,15 +55,7 @@ def test_ant_at_eap_04_targets_minus_15_33_in_the_temperature_loss() -> None:
     )
     np.testing.assert_allclose(shifted.sac.target_entropy_for(8, actuator_log_slope(shifted)), -4.0 + 8 * np.log(0.4))
     agent = make_agent(config, 5, 8)
-    rng = np.random.default_rng(0)
-    batch = Transition(
-        obs=jnp.asarray(rng.normal(size=(16, 5)), jnp.float32),
-        action=jnp.asarray(rng.uniform(-0.9, 0.9, size=(16, 8)), jnp.float32),
-        reward=jnp.zeros(16),
-        discount=jnp.ones(16),
-        next_obs=jnp.asarray(rng.normal(size=(16, 5)), jnp.float32),
-        extras={},
-    )
+    batch = random_batch(16, 5, 8, seed=0, inner=False)
     _, m = jax.jit(agent.update)(agent.init(jax.random.PRNGKey(0)), batch, jax.random.PRNGKey(1))
     used = float(m["entropy"]) - float(m["alpha_loss"]) / float(m["alpha"])  # alpha_loss = -alpha (-H + target)
     np.testing.assert_allclose(used, target, rtol=1e-4)
