@@ -188,7 +188,7 @@ def check_run(args: PlayArgs) -> None:
     length = config.episode_length or 1
     if args.steps is not None and args.steps > length:
         raise ConfigError(f"steps={args.steps} is not allowed; allowed: 1..{length} (the run's episode length)")
-    frames = ((args.steps or length) // args.every + 2) * args.episodes
+    frames = ((args.steps or length) // (args.every or 1) + 2) * args.episodes  # the default stride draws fewer
     need = frames * (args.width + 200) * args.height * 3  # 200: the text panel beside each frame
     if need > FRAME_BYTES_MAX:
         raise ConfigError(

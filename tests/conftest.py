@@ -1,4 +1,5 @@
-"""Test-wide settings: a persistent XLA compilation cache, and GPU-only tests skipped on CPU machines."""
+"""Test-wide settings: a persistent XLA compilation cache, GPU-only tests skipped on CPU machines, and `long` tests
+skipped unless MNSE_LONG_TESTS=1."""
 
 from __future__ import annotations
 
@@ -19,6 +20,11 @@ jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    if os.environ.get("MNSE_LONG_TESTS") != "1":  # the suite's budget: ~25 minutes on 2 cores
+        long = pytest.mark.skip(reason="over ~5 minutes on a 2-core CPU; MNSE_LONG_TESTS=1 runs it")
+        for item in items:
+            if "long" in item.keywords:
+                item.add_marker(long)
     if jax.default_backend() != "cpu":
         return
     skip = pytest.mark.skip(reason="needs an accelerator (jax.default_backend() is cpu)")

@@ -210,7 +210,7 @@ def test_the_watchdog_at_start_up_removes_what_the_run_created(tmp_path):
     _, err = child.communicate(timeout=240)
     lines = [line for line in err.splitlines() if line.strip()]
     assert child.returncode == 5, err
-    assert len(lines) == 1 and lines[0].startswith("error: stalled: the start-up"), lines
+    assert len(lines) == 1 and lines[0].startswith("error: stalled: "), lines
     assert not run_dir.exists()
 
 

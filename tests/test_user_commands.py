@@ -157,6 +157,7 @@ def test_mujoco_renders_headless_after_import_mnse_jax(tmp_path: Path) -> None:
 
 
 @pytest.mark.slow
+@pytest.mark.long  # MJX hopper: ~5 minutes on an idle 2-core CPU, 12 beside other jobs
 def test_the_readme_mjx_commands_run_at_the_smallest_sizes(tmp_path: Path) -> None:
     """The README's MJX hopper training (smaller sizes appended) and `python -m mnse_jax.play` on it, headless."""
     cwd = tmp_path / "clone"

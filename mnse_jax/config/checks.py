@@ -3,6 +3,7 @@ the `Section` base class of the per-algorithm sections (each lives beside its ag
 """
 
 import dataclasses
+import difflib
 import math
 from dataclasses import field
 from typing import Any
@@ -115,3 +116,10 @@ class Section:
     def _positive(self, *names: str, zero_ok: bool = False) -> None:
         for n in names:
             positive(self.key(n), getattr(self, n), zero_ok=zero_ok)
+
+
+def did_you_mean(key: str, top: list[str], dotted: list[str]) -> str:
+    """` (did you mean mnse.theta_lr?)` for a key that is a section's field or close to a key; else ``."""
+    same_leaf = [k for k in dotted if k.partition(".")[2] == key]
+    close = same_leaf or difflib.get_close_matches(key, [*top, *dotted], n=2, cutoff=0.75)
+    return f" (did you mean {' or '.join(close)}?)" if close else ""

@@ -1,62 +1,27 @@
 """Typed, frozen training configuration, the derived schedule and the one way to override it (`apply_overrides`).
 
-Shared keys are flat fields of `TrainConfig`; each algorithm's own settings are a frozen section beside its agent
-(`agents/<algo>/config.py`: `config.mnse.theta_lr`), read only by the algorithms whose registry line lists it (any
-other section must keep its defaults). `metadata["help"]` of every field is what `--help` prints; fields left `None`
-are derived (see the properties). Overrides (`TrainConfig.from_preset(name, **overrides)`, `config.replace(**changes)`)
-take top-level keys, dotted keys (`**{"mnse.theta_lr": 1e-3}`), or a section as a dict (merged onto the current
-values) or as a dataclass (replaces it).
+Shared keys are flat fields of `TrainConfig`; each algorithm's settings are a frozen section beside its agent
+(`agents/<algo>/config.py`: `config.mnse.theta_lr`), read only by the algorithms whose registry line lists it. Fields
+left `None` are derived (the properties); `metadata["help"]` is what `--help` prints. Overrides (`from_preset(name,
+**overrides)`, `config.replace(**changes)`) take top-level keys, dotted keys (`**{"mnse.theta_lr": 1e-3}`), or a
+section as a dict (merged onto the current values) or as a dataclass (replaces it); other sections keep defaults.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import difflib
 import math
 from dataclasses import dataclass, field
 from typing import Any
 
 from mnse_jax.agents import registry as algorithms
 from mnse_jax.agents.registry import SECTIONS, section_fields
-from mnse_jax.config.checks import INT32_MAX, ConfigError, field_help
+from mnse_jax.config.bounds import UPPER_BOUNDS
+from mnse_jax.config.checks import ConfigError, did_you_mean, field_help
 from mnse_jax.config.presets import PRESETS, preset_values
-from mnse_jax.config.validate import MAX_STEPS, follow_env, validate
+from mnse_jax.config.validate import follow_env, validate
 
 __all__ = ["UPPER_BOUNDS", "TrainConfig", "apply_overrides", "as_dict", "build", "field_of"]
-
-WIDTH_MAX = 16_384  # a layer of 16384 x 16384 float32 weights is 1 GiB, with Adam's moments 3 GiB
-
-UPPER_BOUNDS: dict[str, tuple[int | float | str, str]] = {
-    # key (top-level, dotted, or a derived property of TrainConfig): (the largest value, why); a string names the
-    # property that is the bound. Integer keys not listed are bounded by int32, float keys by float32.
-    "log_every": (MAX_STEPS, "a chunk's env steps are int32 counters"),
-    "eval_every": (MAX_STEPS, "env steps are int32 counters"),
-    "checkpoint_every": (MAX_STEPS, "env steps are int32 counters"),
-    "learning_starts": (MAX_STEPS, "env steps are int32 counters"),
-    "total_env_steps": (MAX_STEPS, "total_steps rounded up to whole chunks of log_every: int32 counters"),
-    "updates_per_step": (4096.0, "gradient updates per env step"),
-    "total_updates": (INT32_MAX, "the update counter is int32: num_envs x updates_per_step x vector steps"),
-    "batch_size": (
-        "buffer_capacity",
-        "the replay capacity min(buffer_size, total steps): minibatches come from it",
-    ),
-    "hidden": (WIDTH_MAX, "a layer's width"),
-    "mnse.inverse_hidden": (WIDTH_MAX, "a layer's width"),
-    "minred.hidden": (WIDTH_MAX, "a layer's width"),
-    "noveld.hidden": (WIDTH_MAX, "a layer's width"),
-    "noveld.embed": (WIDTH_MAX, "a layer's width"),
-    "mnse.mapping_bins": (4096, "pieces of the action map per action dimension"),
-    "mnse.inverse_bins": (4096, "bins of the inverse dynamics per action dimension"),
-    "eval_episodes": (4096, "evaluation episodes run in parallel, one world each"),
-    "nse_states": (4096, "start states of the entropy estimate"),
-    "nse_samples": (16_384, "policy samples per start state"),
-    "nse_pairs": (INT32_MAX, "the entropy estimate's distance matrices hold nse_states x nse_samples^2 floats"),
-    "stall_timeout_s": (INT32_MAX, "seconds on the watchdog's clock"),
-    "connect_timeout_s": (INT32_MAX, "seconds jax.distributed waits, an int32 there"),
-}
-"""The upper bound of every numeric key that needs one below int32 / float32 (`validate` reads it); docs/failures.md
-lists them."""
-
 
 _f = field_help  # short, for the long field list below
 
@@ -277,7 +242,6 @@ class TrainConfig:
 TOP_FIELDS: dict[str, dataclasses.Field] = {
     f.name: f for f in dataclasses.fields(TrainConfig) if f.name not in SECTIONS
 }
-"""The top-level fields, by name (the sections' fields: `section_fields`)."""
 
 
 def as_dict(config: TrainConfig) -> dict[str, Any]:
@@ -287,14 +251,6 @@ def as_dict(config: TrainConfig) -> dict[str, Any]:
         section = getattr(config, name)
         out[name] = {f: getattr(section, f) for f in section_fields(name)}
     return out
-
-
-def _did_you_mean(key: str) -> str:
-    """` (did you mean mnse.theta_lr?)` for a key that is a section's field or close to a key; else ``."""
-    dotted = [f"{s}.{f}" for s in SECTIONS for f in section_fields(s)]
-    same_leaf = [k for k in dotted if k.partition(".")[2] == key]
-    close = same_leaf or difflib.get_close_matches(key, [*TOP_FIELDS, *dotted], n=2, cutoff=0.75)
-    return f" (did you mean {' or '.join(close)}?)" if close else ""
 
 
 def field_of(key: str) -> dataclasses.Field:
@@ -307,10 +263,11 @@ def field_of(key: str) -> dataclasses.Field:
         return fields[name]
     if key in TOP_FIELDS:
         return TOP_FIELDS[key]
-    first = list(TOP_FIELDS)[:6]
+    first, dotted = list(TOP_FIELDS)[:6], [f"{s}.{f}" for s in SECTIONS for f in section_fields(s)]
     raise ConfigError(
-        f"unknown key {key!r}{_did_you_mean(key)}; allowed: {', '.join(first)} and {len(TOP_FIELDS) - len(first)} "
-        "more, or a section's dotted key (mnse.theta_lr): python -m mnse_jax.train --help lists them"
+        f"unknown key {key!r}{did_you_mean(key, list(TOP_FIELDS), dotted)}; allowed: {', '.join(first)} and "
+        f"{len(TOP_FIELDS) - len(first)} more, or a section's dotted key (mnse.theta_lr): python -m mnse_jax.train "
+        "--help lists them"
     )
 
 

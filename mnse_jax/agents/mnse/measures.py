@@ -29,7 +29,7 @@ from mnse_jax.agents.mnse.inverse_dynamics import bin_edges
 from mnse_jax.core.networks import tanh_log_det
 
 Z_MAX = 10.0  # standardized range kept: the Gaussian mass beyond it is below 1e-22
-_GL_X, _GL_W = (jnp.asarray(v, jnp.float32) for v in np.polynomial.legendre.leggauss(48))
+_GL_X, _GL_W = (v.astype(np.float32) for v in np.polynomial.legendre.leggauss(48))  # NumPy: no JAX at import
 
 
 def _z(e: jax.Array, loc: jax.Array, scale: jax.Array) -> jax.Array:
