@@ -7,11 +7,11 @@ anything compiles.
 
 from __future__ import annotations
 
-import hashlib
 import shutil
 from pathlib import Path
 
 import pytest
+from run_files import copy, snapshot
 
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.config.cli import parse_args
@@ -32,19 +32,6 @@ def finished(tmp_path_factory: pytest.TempPathFactory) -> Path:
     run_dir = tmp_path_factory.mktemp("finished") / "run"
     run(TrainConfig.from_preset("smoke", **TINY), run_dir=run_dir)
     return run_dir
-
-
-def copy(finished: Path, tmp_path: Path) -> Path:
-    return Path(shutil.copytree(finished, tmp_path / "run", copy_function=shutil.copy2))
-
-
-def snapshot(root: Path) -> dict[str, tuple[str, int]]:
-    """Every file under `root` by relative path: (sha256, mtime in ns; 0 for the lock file)."""
-    out = {}
-    for path in sorted(p for p in root.rglob("*") if p.is_file()):
-        digest = hashlib.sha256(path.read_bytes()).hexdigest()
-        out[str(path.relative_to(root))] = (digest, 0 if path.name == "run.lock" else path.stat().st_mtime_ns)
-    return out
 
 
 def refused(capfd: pytest.CaptureFixture[str], argv: list[str], status: int = 2) -> str:

@@ -9,7 +9,6 @@ refused before anything compiles. Three cases run the command line in a child pr
 from __future__ import annotations
 
 import errno
-import hashlib
 import logging
 import os
 import shutil
@@ -23,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from flax import serialization
+from run_files import copy, snapshot
 
 from mnse_jax.config import ConfigError, TrainConfig, train_config
 from mnse_jax.config.cli import parse_args
@@ -57,19 +57,6 @@ def onestep(tmp_path_factory: pytest.TempPathFactory) -> Path:
     config = TrainConfig.from_preset("smoke", **{**TINY, "env": "onestep", "total_steps": 800, "buffer_size": 800})
     run(config, run_dir=run_dir)
     return run_dir.resolve()
-
-
-def copy(source: Path, tmp_path: Path, name: str = "run") -> Path:
-    return Path(shutil.copytree(source, tmp_path / name, copy_function=shutil.copy2))
-
-
-def snapshot(root: Path) -> dict[str, tuple[str, int]]:
-    """Every file under `root`: (sha256, mtime in ns; 0 for the lock file, which every attempt locks)."""
-    out = {}
-    for path in sorted(p for p in root.rglob("*") if p.is_file()):
-        digest = hashlib.sha256(path.read_bytes()).hexdigest()
-        out[str(path.relative_to(root))] = (digest, 0 if path.name == "run.lock" else path.stat().st_mtime_ns)
-    return out
 
 
 def err_lines(capfd: pytest.CaptureFixture[str]) -> list[str]:

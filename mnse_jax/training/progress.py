@@ -17,7 +17,7 @@ from __future__ import annotations
 import contextlib
 import sys
 import time
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from typing import Any, TextIO
 
 import numpy as np
@@ -84,8 +84,8 @@ class Progress:
             print(line, file=self.out, flush=True)
 
     @contextlib.contextmanager
-    def phase(self, what: str) -> Iterator[None]:
-        """`what ...` now, `what ... 12.3 s` when the block ends (the line is left unfinished meanwhile)."""
+    def phase(self, what: str, tail: Callable[[], str] = str) -> Iterator[None]:
+        """`what ...` now, `what ... 12.3 s` plus `tail()` when the block ends (the line stays open meanwhile)."""
         if not self.enabled:
             yield
             return
@@ -96,28 +96,23 @@ class Progress:
         except BaseException:
             print(file=self.out, flush=True)
             raise
-        print(f" {time.perf_counter() - start:.1f} s", file=self.out, flush=True)
+        print(f" {time.perf_counter() - start:.1f} s{tail()}", file=self.out, flush=True)
 
     @contextlib.contextmanager
     def compiling(self, names: list[str]) -> Iterator[None]:
         """The compile phase of `names`, saying how many came from JAX's persistent compilation cache."""
-        if not self.enabled:
-            yield
-            return
-        _count_cache_hits()
+        if self.enabled:
+            _count_cache_hits()
         hits = _CACHE_HITS[0]
-        print(f"compiling {len(names)} programs ({', '.join(names)}) ...", end="", file=self.out, flush=True)
-        start = time.perf_counter()
-        try:
+
+        def where() -> str:
+            loaded = min(_CACHE_HITS[0] - hits, len(names))
+            if not loaded:
+                return ""
+            return ", loaded from the compile cache" if loaded == len(names) else f", {loaded} from the compile cache"
+
+        with self.phase(f"compiling {len(names)} programs ({', '.join(names)})", where):
             yield
-        except BaseException:
-            print(file=self.out, flush=True)
-            raise
-        loaded = min(_CACHE_HITS[0] - hits, len(names))
-        where = ""
-        if loaded:
-            where = ", loaded from the compile cache" if loaded == len(names) else f", {loaded} from the compile cache"
-        print(f" {time.perf_counter() - start:.1f} s{where}", file=self.out, flush=True)
 
     def schedule_line(self, start_chunk: int) -> str:
         """What the bar counts: env steps per run, the rounding of total_steps, the evaluation schedule."""
