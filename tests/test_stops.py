@@ -142,6 +142,33 @@ def test_watchdog_fires_only_past_its_deadline():
     assert exits == [("stalled", 5)]
 
 
+HARD_EXIT_CHILD = """
+import logging, os, sys, threading, time
+from mnse_jax.host.hard_exit import cleanup_on_hard_exit, hard_exit
+def chatter():  # a thread that keeps logging to stderr, as orbax's checkpoint thread does when its folder vanishes
+    while True:
+        logging.error("background thread complains")
+        time.sleep(0.001)
+def cleanup():
+    print("cleanup complains", file=sys.stderr, flush=True)
+    time.sleep(0.1)
+    open(sys.argv[1], "w").close()
+threading.Thread(target=chatter, daemon=True).start()
+time.sleep(0.05)
+with cleanup_on_hard_exit(cleanup):
+    hard_exit("error: stalled: the one line", 5)
+"""
+
+
+def test_a_hard_exit_prints_only_its_line_whatever_its_cleanups_and_other_threads_write(tmp_path):
+    marker = tmp_path / "cleaned"
+    done = subprocess.run([sys.executable, "-c", HARD_EXIT_CHILD, str(marker)], capture_output=True, text=True,
+                          env=_env(), timeout=120)  # fmt: skip
+    assert done.returncode == 5 and marker.exists()
+    after = lines(done.stderr)[lines(done.stderr).index("error: stalled: the one line") + 1 :]
+    assert "cleanup complains" not in done.stderr and after == [], done.stderr
+
+
 def test_an_unreachable_coordinator_times_out_in_one_line(tmp_path):
     """distributed=auto as process 1 of 2, nobody at the coordinator's port: one line and exit 2, nothing written."""
     with socket.socket() as s:

@@ -43,16 +43,33 @@ def whole_writes() -> Iterator[None]:
 def hard_exit(line: str, status: int, *, wait_s: float = 10.0) -> None:
     """Print `line` (one line, on a line of its own if stderr is a terminal) and end the process with `status`."""
     _WRITES.acquire(timeout=wait_s)  # never released: the process ends here
-    for fn in reversed(_CLEANUPS):
-        with suppress(Exception):
-            fn()
     for stream in (sys.stdout, sys.stderr, sys.__stderr__):
         with suppress(OSError, ValueError, AttributeError):
             stream.flush()
     newline = "\n" if _isatty() else ""  # off a progress bar's line
+    err = _silence_stderr()
+    for fn in reversed(_CLEANUPS):
+        with suppress(Exception):
+            fn()
     with suppress(OSError):  # to the file descriptor: sys.stderr may be redirected for a while (an import's output)
-        os.write(2, f"{newline}{line}\n".encode(errors="replace"))
+        os.write(err, f"{newline}{line}\n".encode(errors="replace"))
     os._exit(status)
+
+
+def _silence_stderr() -> int:
+    """Point fd 2 at /dev/null and return a descriptor of the real stderr.
+
+    The cleanups remove what a failed start created; threads still running (orbax's checkpoint thread, absl's
+    logging) may complain about the vanished files on stderr before `os._exit`, which would bury the one line.
+    """
+    try:
+        saved = os.dup(2)
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, 2)
+        os.close(devnull)
+    except OSError:
+        return 2
+    return saved
 
 
 def _isatty() -> bool:
