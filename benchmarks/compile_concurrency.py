@@ -34,7 +34,7 @@ import jax
 import numpy as np
 
 from mnse_jax.config.cli import parse_args
-from mnse_jax.host.provenance import provenance
+from mnse_jax.runner.provenance import provenance
 from mnse_jax.training import make_trainer
 from mnse_jax.training.programs import commit, committed_spec, compile_trainer, seed_keys
 

@@ -35,10 +35,10 @@ def child(keys: list[str], stall_s: float) -> None:
     import jax
 
     from mnse_jax.config.cli import parse_args
+    from mnse_jax.runner.loop import enable_compile_cache
+    from mnse_jax.runner.sharding import Layout
+    from mnse_jax.runner.watchdog import Watchdog
     from mnse_jax.training import make_trainer
-    from mnse_jax.training.loop import enable_compile_cache
-    from mnse_jax.training.sharding import Layout
-    from mnse_jax.training.watchdog import Watchdog
 
     config = parse_args(keys)
     enable_compile_cache(config.compile_cache)
@@ -91,7 +91,7 @@ def main() -> None:
     parser.add_argument("--device", default="2-core CPU")
     args = parser.parse_args()
     keys = run_keys(args, args.runs)  # the child builds the trainer from them (its stall_timeout_s is not used)
-    from mnse_jax.host.provenance import provenance
+    from mnse_jax.runner.provenance import provenance
 
     record = provenance()
     record["jax_device"], record["device"] = record.get("device"), args.device

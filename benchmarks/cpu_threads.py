@@ -29,8 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from mnse_jax.host.metrics import read_metrics
-from mnse_jax.host.provenance import provenance
+from mnse_jax.runner.metrics import read_metrics
+from mnse_jax.runner.provenance import provenance
 
 KEYS = [
     "env=halfcheetah",

@@ -20,7 +20,7 @@ import numpy as np
 
 from mnse_jax.envs.metaworld import TASKS, make_sawyer
 from mnse_jax.envs.metaworld.model import FRAME_SKIP
-from mnse_jax.host.provenance import provenance
+from mnse_jax.runner.provenance import provenance
 
 
 def measure(name: str, worlds: int, steps: int, repeats: int) -> dict:

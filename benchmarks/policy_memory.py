@@ -38,10 +38,10 @@ policy(np.zeros(policy.obs_size, np.float32)).block_until_ready()
 """,
     "full_restore": """
 import jax
-from mnse_jax.host.checkpoint import Checkpointer
+from mnse_jax.runner.checkpoint import Checkpointer
 from mnse_jax.config.files import load_saved_config
 from mnse_jax.training import make_trainer
-from mnse_jax.training.sharding import Layout
+from mnse_jax.runner.sharding import Layout
 config = load_saved_config(RUN)
 trainer = make_trainer(config)
 state = Checkpointer(RUN / "checkpoints").restore(None, Layout.of(config).abstract_state(trainer, config))
@@ -63,7 +63,7 @@ def measure(run_dir: Path, case: str) -> float:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from mnse_jax.host.provenance import provenance
+    from mnse_jax.runner.provenance import provenance
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir", type=Path)

@@ -23,8 +23,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from mnse_jax.host.metrics import read_metrics
-from mnse_jax.host.provenance import ROOT, provenance
+from mnse_jax.runner.metrics import read_metrics
+from mnse_jax.runner.provenance import ROOT, provenance
 
 ANT = ["env=ant", "algo=sac", "total_steps=60000", "learning_starts=10000", "log_every=10000", "eval_every=60000"]
 

@@ -37,8 +37,8 @@ from typing import Any
 
 # These import jax but start no backend, so the runs get the device to themselves.
 from mnse_jax.config.cli import parse_args
-from mnse_jax.host.metrics import read_metrics
-from mnse_jax.host.provenance import ROOT, provenance
+from mnse_jax.runner.metrics import read_metrics
+from mnse_jax.runner.provenance import ROOT, provenance
 
 TIMING_KEYS = ("time_s", "env_steps_per_s")
 PHASES = {"tracing": "trace_s", "jaxpr to MLIR module conversion": "lower_s", "XLA compilation": "xla_compile_s"}

@@ -30,7 +30,7 @@ import jax.numpy as jnp
 from benchmarks.throughput.settings import hidden_sizes
 from mnse_jax import TrainConfig
 from mnse_jax.core.types import Transition
-from mnse_jax.host.provenance import provenance
+from mnse_jax.runner.provenance import provenance
 from mnse_jax.training.off_policy import make_agent
 
 

@@ -26,9 +26,9 @@ import numpy as np
 from mnse_jax.analysis.stats import summarize
 from mnse_jax.config import TrainConfig, as_dict
 from mnse_jax.config.cli import parse_args
-from mnse_jax.host.metrics import read_metrics
-from mnse_jax.host.provenance import provenance
-from mnse_jax.training.loop import load_config, run
+from mnse_jax.runner.loop import load_config, run
+from mnse_jax.runner.metrics import read_metrics
+from mnse_jax.runner.provenance import provenance
 
 COEFS = (5e-3, 1.5e-2, 5e-2, 1.5e-1, 5e-1)
 SMOKE = (  # seconds on a CPU: pointmass, tiny networks, a few chunks

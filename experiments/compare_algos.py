@@ -24,9 +24,9 @@ import numpy as np
 from mnse_jax.analysis.stats import summarize
 from mnse_jax.config import as_dict
 from mnse_jax.config.cli import parse_args
-from mnse_jax.host.metrics import read_metrics
-from mnse_jax.host.provenance import provenance
-from mnse_jax.training.loop import run
+from mnse_jax.runner.loop import run
+from mnse_jax.runner.metrics import read_metrics
+from mnse_jax.runner.provenance import provenance
 
 
 def header() -> dict:

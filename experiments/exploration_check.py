@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 
 from mnse_jax.envs import make
-from mnse_jax.host.provenance import provenance
+from mnse_jax.runner.provenance import provenance
 
 POLICIES = {"zero": 0.0, "uniform": 1.0, "small": 0.3}  # scale of a uniform action in [-1, 1]
 

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 
 from mnse_jax.envs.metaworld import TASKS, make_sawyer, parity
-from mnse_jax.host.provenance import provenance
+from mnse_jax.runner.provenance import provenance
 
 FIXTURES = Path(__file__).resolve().parents[1] / "tests" / "data" / "metaworld"
 

@@ -35,7 +35,7 @@ import numpy as np
 
 from experiments.compare_algos import header, train_and_summarize
 from mnse_jax.agents.mnse.config import ALGORITHM_1_KEYS
-from mnse_jax.host.metrics import read_metrics
+from mnse_jax.runner.metrics import read_metrics
 
 METHODS = {
     "sac": ["algo=sac"],

@@ -22,7 +22,7 @@ from typing import Any
 
 import numpy as np
 
-from mnse_jax.host.metrics import read_metrics
+from mnse_jax.runner.metrics import read_metrics
 
 TRAIN_KEYS = ("alpha", "entropy", "applied_entropy", "redundant_fraction", "slope_min", "slope_max", "q_mean")
 

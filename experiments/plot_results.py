@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Any
 
 from mnse_jax.analysis.plotting import plot_learning_curves
-from mnse_jax.host.metrics import read_metrics
+from mnse_jax.runner.metrics import read_metrics
 
 
 def sweep_runs(records: list[dict[str, Any]], coefs: list[float], seeds: int) -> dict[str, list[dict[str, Any]]]:

@@ -20,9 +20,9 @@ import numpy as np
 
 from benchmarks import brax_shim
 from mnse_jax.config import TrainConfig
-from mnse_jax.host.metrics import MetricsWriter, read_metrics
-from mnse_jax.host.provenance import provenance
-from mnse_jax.training.loop import run
+from mnse_jax.runner.loop import run
+from mnse_jax.runner.metrics import MetricsWriter, read_metrics
+from mnse_jax.runner.provenance import provenance
 
 # Matched settings (Brax's names on the right). Brax's SAC fixes the target entropy at -0.5 |A|: we match it.
 MATCHED = {

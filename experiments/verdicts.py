@@ -24,7 +24,7 @@ from mnse_jax.analysis import verdicts as v
 
 def write(result: dict[str, Any], table: str, out: Path | None) -> None:
     """Print `table`; write it to `out` and `result` as JSON beside it (with how it was made)."""
-    from mnse_jax.host.provenance import provenance
+    from mnse_jax.runner.provenance import provenance
 
     print(table, end="")
     if out is not None:

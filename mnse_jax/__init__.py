@@ -5,11 +5,12 @@ trained policy without its training state: `policy = load_policy(RUN_DIR); actio
 `action_map`, `inverse_dynamics`, `toy`, `envs`, `entropy`, `networks`, `stats`, `training`.
 
 Packages: `config` (the typed configuration and the command line), `agents` (one folder per algorithm and the
-registry), `core` (networks, buffer, gradient step), `envs` (environments and actuators), `training` (trainers and
-the host loop), `host` (checkpoints, metrics, signals), `policy` (a trained policy, rollouts, video), `analysis`.
+registry), `core` (networks, buffer, gradient step), `envs` (environments and actuators), `training` (the pure
+trainers and their compiled programs), `policy` (a trained policy, rollouts, video), `runner` (the host side of a run:
+loop, run directory, checkpoints, metrics, signals), `host` (process settings made before the imports), `analysis`.
 """
 
-from mnse_jax.host.interrupt import install_for_commands
+from mnse_jax.runner.interrupt import install_for_commands
 
 install_for_commands()  # python -m mnse_jax.train / play: a signal during the imports below is one line, not lost
 
@@ -26,7 +27,8 @@ from mnse_jax.config import TrainConfig  # noqa: E402
 from mnse_jax.core import entropy, networks  # noqa: E402
 from mnse_jax.envs import make as make_env  # noqa: E402
 from mnse_jax.policy import load_policy  # noqa: E402
-from mnse_jax.training import RunResult, Trainer, TrainState, make_trainer, run  # noqa: E402
+from mnse_jax.runner import RunResult, run  # noqa: E402
+from mnse_jax.training import Trainer, TrainState, make_trainer  # noqa: E402
 
 __version__ = "0.1.0"
 

@@ -245,9 +245,9 @@ def _quiet() -> None:
 
 def main(argv: list[str] | None = None) -> int:
     """Parse, play, report; bad input is one line on stderr and exit status 2 (see the module doc)."""
-    from mnse_jax.host.hard_exit import cleanup_on_hard_exit
-    from mnse_jax.host.interrupt import exit_on_signals
-    from mnse_jax.training.failures import EXIT_FILE_SYSTEM, mute_damaged_reads, os_cause
+    from mnse_jax.runner.failures import EXIT_FILE_SYSTEM, mute_damaged_reads, os_cause
+    from mnse_jax.runner.hard_exit import cleanup_on_hard_exit
+    from mnse_jax.runner.interrupt import exit_on_signals
 
     argv = sys.argv[1:] if argv is None else argv
     if any(a in ("-h", "--help", "help") for a in argv):
@@ -291,7 +291,7 @@ def main(argv: list[str] | None = None) -> int:
 
 if __name__ == "__main__":
     status = main()
-    from mnse_jax.host.interrupt import exit_on_signals
+    from mnse_jax.runner.interrupt import exit_on_signals
 
     exit_on_signals(lambda signum: "interrupted after playing: exiting now; every file is written")
     sys.exit(status)

@@ -14,7 +14,7 @@ import numpy as np
 
 from mnse_jax.config import ConfigError
 from mnse_jax.config.cli import help_text, parse_args
-from mnse_jax.host.interrupt import exit_on_signals
+from mnse_jax.runner.interrupt import exit_on_signals
 
 STARTING = "interrupted during start-up (before the first chunk): exiting now; nothing was written"
 ENDED = "interrupted after the run ended: exiting now; every file of the run is written"
@@ -41,9 +41,9 @@ def main(argv: list[str] | None = None) -> int:
 def _main(argv: list[str], phase: list[str]) -> int:
     try:
         config = parse_args(argv)
-        from mnse_jax.training import failures
-        from mnse_jax.training.failures import FileSystemFailure, RunFailure, interrupted_status, mute_write_noise
-        from mnse_jax.training.loop import run  # late import: jax and brax load only for a real run
+        from mnse_jax.runner import failures
+        from mnse_jax.runner.failures import FileSystemFailure, RunFailure, interrupted_status, mute_write_noise
+        from mnse_jax.runner.loop import run  # late import: jax and brax load only for a real run
 
         failures.mute_damaged_reads()  # a damaged checkpoint is reported in one line of the run's own
 
@@ -58,7 +58,7 @@ def _main(argv: list[str], phase: list[str]) -> int:
     except (ConfigError, FileNotFoundError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 2
-    from mnse_jax.host.metrics import read_metrics
+    from mnse_jax.runner.metrics import read_metrics
 
     records = [r for r in read_metrics(result.run_dir / "metrics.jsonl") if "eval/episode_return" in r]
     status = f"interrupted; continue with resume={result.run_dir}" if result.interrupted else "done"

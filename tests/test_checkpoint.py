@@ -22,8 +22,8 @@ from brax.envs.base import State as BraxState
 from flax import struct
 from orbax.checkpoint._src.path import atomicity
 
-from mnse_jax.host.checkpoint import Checkpointer
-from mnse_jax.host.interrupt import GracefulInterrupt
+from mnse_jax.runner.checkpoint import Checkpointer
+from mnse_jax.runner.interrupt import GracefulInterrupt
 
 K = 2  # vmapped seeds: every leaf has a leading K axis
 
@@ -385,7 +385,7 @@ def test_restore_on_other_topology(tmp_path: Path) -> None:
     """Saved from device cpu:1 of a 2-device process, restored here (1 device) via the fallback sharding."""
     code = (
         "import jax, jax.numpy as jnp\n"
-        "from mnse_jax.host.checkpoint import Checkpointer\n"
+        "from mnse_jax.runner.checkpoint import Checkpointer\n"
         "dev = jax.devices()[1]\n"
         "x = jax.device_put(jnp.arange(6.0).reshape(2, 3), dev)\n"
         "k = jax.device_put(jax.random.split(jax.random.key(3), 2), dev)\n"

@@ -16,7 +16,7 @@ import pytest
 
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.config.cli import parse_args
-from mnse_jax.training.loop import enable_compile_cache, load_config, resumed_config, save_config
+from mnse_jax.runner.loop import enable_compile_cache, load_config, resumed_config, save_config
 
 TINY = (
     "preset=smoke",

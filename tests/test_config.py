@@ -147,7 +147,7 @@ def _golden(tmp_path: Path) -> Path:
 def test_resume_of_the_golden_run_matches_its_recorded_rows(tmp_path):
     """tests/data/golden_run (3000 steps of MNSE on pointmass, with checkpoints) was resumed to 5000 steps once and
     its rows recorded; resuming it again gives the same rows, bitwise: checkpoints and the training stay compatible."""
-    from mnse_jax.training.loop import run
+    from mnse_jax.runner.loop import run
 
     run_dir = _golden(tmp_path)
     run(parse_args([f"resume={run_dir}", "total_steps=5000"]))

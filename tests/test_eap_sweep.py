@@ -65,8 +65,8 @@ def test_traced_eap_actuator_equals_the_constant(kind):
 def test_swept_eaps_equal_separate_runs(tmp_path):
     """Every run of `eaps=[0.4,0.2] seeds=2` equals the separate `eap=<v> seed=<s>` run, every chunk (MNSE)."""
     from mnse_jax.config.cli import parse_args
-    from mnse_jax.host.metrics import read_metrics
-    from mnse_jax.training.loop import run
+    from mnse_jax.runner.loop import run
+    from mnse_jax.runner.metrics import read_metrics
 
     common = [*TINY, "algo=mnse", "mnse.inverse_hidden=[16]"]
     run(parse_args([*common, "eaps=[0.4,0.2]", "seeds=2"]), run_dir=tmp_path / "sweep")

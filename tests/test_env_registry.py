@@ -171,7 +171,7 @@ def _python(*args: str, pythonpath: str | None = None) -> subprocess.CompletedPr
         ("-c", "import mnse_jax.envs"),
         ("-m", "mnse_jax.train", "--help"),
         ("-c", "from mnse_jax.config.cli import parse_args; parse_args(['preset=smoke', 'env=pointmass'])"),
-        ("-c", "from mnse_jax import make_trainer; import mnse_jax.training.loop"),
+        ("-c", "from mnse_jax import make_trainer; import mnse_jax.runner.loop"),
     ],
     ids=["import", "help", "parse", "trainer"],
 )

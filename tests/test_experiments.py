@@ -18,7 +18,7 @@ import pytest
 
 from benchmarks import brax_shim, update_cost
 from experiments import exploration_check, plot_results
-from mnse_jax.host.provenance import PACKAGES
+from mnse_jax.runner.provenance import PACKAGES
 
 ROOT = Path(__file__).resolve().parents[1]  # where `python -m experiments.x` finds the packages
 

@@ -24,12 +24,13 @@ from mnse_jax.agents.registry import ALGO_NAMES
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.config.cli import help_text, parse_args
 from mnse_jax.envs.registry import ENV_NAMES
-from mnse_jax.host.checkpoint import Checkpointer
-from mnse_jax.host.metrics import read_metrics
+from mnse_jax.runner import diverged
+from mnse_jax.runner.checkpoint import Checkpointer
+from mnse_jax.runner.failures import Diverged
+from mnse_jax.runner.loop import run
+from mnse_jax.runner.metrics import read_metrics
 from mnse_jax.train import main
 from mnse_jax.training import guard, make_trainer
-from mnse_jax.training.failures import Diverged
-from mnse_jax.training.loop import run
 from mnse_jax.training.programs import seed_keys
 
 TINY = dict(
@@ -106,11 +107,11 @@ def test_mark_tells_no_finished_episode_from_not_finite():
         "chunk": 3, "env_steps": 9.0, "train/episodes": [0.0, 2.0], "train/episode_return": [np.nan, np.nan],
         "critic_loss": [1.0, np.inf], "nonfinite/critic_loss": [0.0, 1.0], "nonfinite/params/q": [0.0, 0.0],
     }  # fmt: skip
-    assert guard.mark(record, 2) == {1: ["critic_loss"]}
+    assert diverged.mark(record, 2) == {1: ["critic_loss"]}
     assert record["train/episode_return"] == [None, "nan"] and record["critic_loss"] == [1.0, "inf"]
     assert record["nonfinite"] == [[], ["critic_loss"]] and not any(k.startswith("nonfinite/") for k in record)
     clean = {"chunk": 1, "train/episodes": 0.0, "train/episode_return": np.nan, "nonfinite/x": 0.0}
-    assert guard.mark(clean, 1) == {} and clean == {"chunk": 1, "train/episodes": 0.0, "train/episode_return": None}
+    assert diverged.mark(clean, 1) == {} and clean == {"chunk": 1, "train/episodes": 0.0, "train/episode_return": None}
 
 
 def test_finite_report_flags_each_quantity():

@@ -15,9 +15,9 @@ from run_files import copy, snapshot
 
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.config.cli import parse_args
+from mnse_jax.runner.diverged import run_names
+from mnse_jax.runner.loop import run
 from mnse_jax.train import main
-from mnse_jax.training.guard import run_names
-from mnse_jax.training.loop import run
 
 TINY = dict(
     env="pointmass", algo="sac", num_envs=8, hidden=(32, 32), total_steps=2_400, buffer_size=2_400,
@@ -73,7 +73,7 @@ def test_a_lock_on_a_removed_file_is_seen():
     import os
     import tempfile
 
-    from mnse_jax.training.lock import RunLock
+    from mnse_jax.runner.lock import RunLock
 
     with tempfile.TemporaryDirectory() as d:
         lock = RunLock(d)
@@ -254,7 +254,7 @@ def test_a_failed_write_echoes_nothing_besides_its_error(capfd):
     import types
     import warnings
 
-    from mnse_jax.training.failures import mute_write_noise
+    from mnse_jax.runner.failures import mute_write_noise
 
     hook = sys.unraisablehook
     with warnings.catch_warnings():

@@ -27,12 +27,11 @@ from run_files import copy, snapshot
 from mnse_jax.config import ConfigError, TrainConfig, train_config
 from mnse_jax.config.cli import parse_args
 from mnse_jax.config.validate import MAX_STEPS
-from mnse_jax.host import interrupt
 from mnse_jax.policy.files import load_policy
+from mnse_jax.runner import interrupt, rundir
+from mnse_jax.runner.loop import run
+from mnse_jax.runner.watchdog import Watchdog
 from mnse_jax.train import main
-from mnse_jax.training import rundir
-from mnse_jax.training.loop import run
-from mnse_jax.training.watchdog import Watchdog
 
 TINY = dict(
     env="pointmass", algo="sac", num_envs=8, hidden=(32, 32), total_steps=2_400, buffer_size=2_400,

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from mnse_jax.config import TrainConfig
-from mnse_jax.training.loop import run
+from mnse_jax.runner.loop import run
 
 
 @pytest.mark.gpu

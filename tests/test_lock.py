@@ -11,10 +11,10 @@ import sys
 
 import pytest
 
+from mnse_jax.runner.lock import LOCK_FILE, RunDirBusy, RunLock
 from mnse_jax.train import main
-from mnse_jax.training.lock import LOCK_FILE, RunDirBusy, RunLock
 
-HOLD = "import sys, time; from mnse_jax.training.lock import RunLock; RunLock(sys.argv[1]).acquire(); print('held', flush=True); time.sleep(600)"  # noqa: E501
+HOLD = "import sys, time; from mnse_jax.runner.lock import RunLock; RunLock(sys.argv[1]).acquire(); print('held', flush=True); time.sleep(600)"  # noqa: E501
 
 
 def holder(run_dir) -> subprocess.Popen:

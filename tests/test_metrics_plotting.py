@@ -17,7 +17,8 @@ from matplotlib.image import imread
 
 from mnse_jax.analysis.plotting import curve, plot_learning_curves, plot_metric_grid
 from mnse_jax.analysis.stats import bootstrap_ci
-from mnse_jax.host.metrics import MetricsWriter, drop_records_after, read_metrics, to_jsonable
+from mnse_jax.core.jsonable import to_jsonable
+from mnse_jax.runner.metrics import MetricsWriter, drop_records_after, read_metrics
 
 
 def _strict_loads(line: str) -> Any:
@@ -104,7 +105,7 @@ def test_killed_process_keeps_finished_lines(tmp_path: Path) -> None:
     path = tmp_path / "metrics.jsonl"
     code = (
         "import os, signal\n"
-        "from mnse_jax.host.metrics import MetricsWriter\n"
+        "from mnse_jax.runner.metrics import MetricsWriter\n"
         f"w = MetricsWriter({str(path)!r})\n"
         "for i in range(3): w.write({'env_steps': i})\n"
         "os.kill(os.getpid(), signal.SIGKILL)\n"

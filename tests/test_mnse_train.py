@@ -11,8 +11,8 @@ import pytest
 
 from mnse_jax.agents.mnse import action_map
 from mnse_jax.config import TrainConfig
+from mnse_jax.runner.loop import run
 from mnse_jax.training import make_trainer
-from mnse_jax.training.loop import run
 
 # The one-step MDP s' = max(y, 0) behind a dead zone with eap 0.4: 60% of the inner action range is dead.
 ONESTEP = dict(env="onestep", actuator="deadzone", eap=0.4, normalize_obs=False, total_steps=8_000)

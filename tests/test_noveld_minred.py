@@ -322,8 +322,8 @@ def test_bonus_sweep_vmapped_coefficients_equal_separate_runs(tmp_path):
     """Run 1 of a two-coefficient sweep is the separate run with that coefficient; the summary says so."""
     from experiments import bonus_sweep
     from mnse_jax.config.cli import parse_args
-    from mnse_jax.host.metrics import read_metrics
-    from mnse_jax.training.loop import run
+    from mnse_jax.runner.loop import run
+    from mnse_jax.runner.metrics import read_metrics
 
     summary = bonus_sweep.main(
         ["--algo", "minred", "--out", str(tmp_path / "sweep"), "--coefs", "5e-3,5e-1", *SWEEP_TINY]

@@ -103,8 +103,8 @@ def test_the_graph_sees_the_package_imports():
     graph = import_graph(function_level=False)
     assert "mnse_jax.training.base" in graph["mnse_jax.training.off_policy"]
     assert "mnse_jax.core.normalization" in graph["mnse_jax.training.base"]  # `from mnse_jax.core import normalization`
-    assert "mnse_jax.training.loop" not in graph["mnse_jax.train"]  # imported inside main() only
-    assert "mnse_jax.training.loop" in import_graph(function_level=True)["mnse_jax.train"]
+    assert "mnse_jax.runner.loop" not in graph["mnse_jax.train"]  # imported inside main() only
+    assert "mnse_jax.runner.loop" in import_graph(function_level=True)["mnse_jax.train"]
 
 
 @pytest.mark.parametrize("function_level", [False, True], ids=["module-level", "with-function-level"])
@@ -121,11 +121,11 @@ def test_no_module_over_300_lines():
 
 def test_documented_public_api_imports():
     from mnse_jax import RunResult, TrainConfig, Trainer, TrainState, make_env, make_trainer, run
+    from mnse_jax.runner import run as runner_run
     from mnse_jax.training import make_trainer as training_make_trainer
-    from mnse_jax.training import run as training_run
 
     assert callable(make_trainer) and callable(run) and callable(make_env)
-    assert training_run is run and training_make_trainer is make_trainer
+    assert runner_run is run and training_make_trainer is make_trainer
     assert TrainConfig().algo and Trainer and TrainState and RunResult
     import mnse_jax
 
@@ -169,9 +169,9 @@ def test_the_graph_counts_type_checking_imports():
     """A cycle through an `if TYPE_CHECKING:` import is a cycle: the graph has the edge of such an import."""
     assert (
         "if TYPE_CHECKING:\n    from mnse_jax.training.base import Trainer"
-        in MODULES["mnse_jax.training.memory"].read_text()
+        in MODULES["mnse_jax.runner.memory"].read_text()
     )
-    assert "mnse_jax.training.base" in import_graph(function_level=False)["mnse_jax.training.memory"]
+    assert "mnse_jax.training.base" in import_graph(function_level=False)["mnse_jax.runner.memory"]
 
 
 def test_importing_the_package_starts_no_jax_backend():

@@ -15,8 +15,8 @@ import pytest
 
 from mnse_jax.agents.mnse import action_map
 from mnse_jax.config import TrainConfig
-from mnse_jax.host.metrics import read_metrics
-from mnse_jax.training.loop import run
+from mnse_jax.runner.loop import run
+from mnse_jax.runner.metrics import read_metrics
 
 TINY = dict(
     algo="mnse",

@@ -16,9 +16,9 @@ from scipy.stats import norm as scipy_norm
 from mnse_jax.agents.ppo.losses import clipped_surrogate, gae, make_ppo_loss, value_error
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.core.types import Transition
-from mnse_jax.host.metrics import read_metrics
+from mnse_jax.runner.loop import run
+from mnse_jax.runner.metrics import read_metrics
 from mnse_jax.training import make_trainer
-from mnse_jax.training.loop import run
 
 PPO_KEYS = ("policy_loss", "value_loss", "approx_kl", "clip_fraction", "entropy", "redundant_fraction")
 

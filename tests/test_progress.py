@@ -1,5 +1,5 @@
 """What a run prints: the start-up phase lines, the schedule line, and the bar's ETA, speed and returns
-(`mnse_jax.training.progress`), checked against the loop's own schedule and hand-computed values."""
+(`mnse_jax.runner.progress`), checked against the loop's own schedule and hand-computed values."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ import jax
 import pytest
 
 from mnse_jax.config import TrainConfig
-from mnse_jax.training.progress import Progress, clock, mean_return
+from mnse_jax.runner.progress import Progress, clock, mean_return
 
 
 def smoke(**overrides: object) -> TrainConfig:

@@ -1,5 +1,5 @@
-"""mnse_jax.host.provenance: the same keys in every result file; the commit and dirty flag of the checkout, None outside
-one; the command as typed or as given."""
+"""mnse_jax.runner.provenance: the same keys in every result file; the commit and dirty flag of the checkout, None
+outside one; the command as typed or as given."""
 
 from __future__ import annotations
 
@@ -14,8 +14,8 @@ from pathlib import Path
 import jax
 import pytest
 
-from mnse_jax.host import provenance as prov_lib
-from mnse_jax.host.provenance import git_state, provenance
+from mnse_jax.runner import provenance as prov_lib
+from mnse_jax.runner.provenance import git_state, provenance
 
 ROOT = Path(__file__).resolve().parents[1]
 KEYS = {"command", "date", "device", "versions", "commit", "dirty", "xla_flags"}

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from mnse_jax.config import ConfigError, TrainConfig
-from mnse_jax.host.metrics import read_metrics
-from mnse_jax.training.loop import run
+from mnse_jax.runner.loop import run
+from mnse_jax.runner.metrics import read_metrics
 from mnse_jax.training.programs import commit as run_commit
 
 TIMING_KEYS = {"env_steps_per_s", "time_s"}
@@ -209,7 +209,7 @@ def test_cli_resume_starts_from_the_saved_configuration(tmp_path):
     """`resume=DIR` alone finishes the saved run; a resumable key given with it is checked against the saved
     values (a short smoke run extended to 1600 steps is valid, though the default learning_starts is 10000)."""
     from mnse_jax.config.cli import parse_args
-    from mnse_jax.training.loop import save_config
+    from mnse_jax.runner.loop import save_config
 
     saved = tiny(total_steps=800)
     save_config(saved, tmp_path / "config.yaml")

@@ -102,14 +102,14 @@ def test_devices_key_on_the_command_line():
 
 
 def test_more_devices_than_there_are(tmp_path):
-    from mnse_jax.training.sharding import select_devices
+    from mnse_jax.runner.sharding import select_devices
 
     with pytest.raises(ConfigError, match=r"devices=64 is more than the \d+ local"):
         select_devices(TrainConfig(devices=64))
 
 
 def test_cluster_detection():
-    from mnse_jax.training.distributed import cluster_in_environment
+    from mnse_jax.runner.distributed import cluster_in_environment
 
     assert not cluster_in_environment({})
     assert cluster_in_environment({"JAX_COORDINATOR_ADDRESS": "h:1234"})
@@ -137,7 +137,7 @@ def test_two_processes_through_jax_distributed(sharded, tmp_path):
         )
     outs = [p.communicate(timeout=600) for p in procs]
     assert [p.returncode for p in procs] == [0, 0], outs[0][1][-2000:] + outs[1][1][-2000:]
-    from mnse_jax.host.metrics import read_metrics
+    from mnse_jax.runner.metrics import read_metrics
 
     rows = [
         {k: v for k, v in r.items() if k not in ("env_steps_per_s", "time_s")}

@@ -19,8 +19,8 @@ from pathlib import Path
 import pytest
 
 from mnse_jax.host import cpu_threads
+from mnse_jax.runner.watchdog import Watchdog
 from mnse_jax.train import main
-from mnse_jax.training.watchdog import Watchdog
 
 ROOT = Path(__file__).resolve().parents[1]
 BLOCKED = ROOT / "tests" / "data" / "blocked_run.py"
@@ -144,7 +144,7 @@ def test_watchdog_fires_only_past_its_deadline():
 
 HARD_EXIT_CHILD = """
 import logging, os, sys, threading, time
-from mnse_jax.host.hard_exit import cleanup_on_hard_exit, hard_exit
+from mnse_jax.runner.hard_exit import cleanup_on_hard_exit, hard_exit
 def chatter():  # a thread that keeps logging to stderr, as orbax's checkpoint thread does when its folder vanishes
     while True:
         logging.error("background thread complains")
@@ -227,7 +227,7 @@ def test_a_jax_distributed_failure_of_any_kind_is_one_line(monkeypatch, error):
     import jax
 
     from mnse_jax.config import ConfigError, TrainConfig
-    from mnse_jax.training import distributed
+    from mnse_jax.runner import distributed
 
     def fail(**_: object) -> None:
         raise error

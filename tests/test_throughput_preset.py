@@ -13,7 +13,7 @@ import pytest
 
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.core.networks import TwinQ
-from mnse_jax.training.loop import run
+from mnse_jax.runner.loop import run
 
 
 class MLP(nn.Module):  # networks.MLP before critic_layer_norm (898b584)

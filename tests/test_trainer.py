@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from mnse_jax.config import TrainConfig
-from mnse_jax.host.checkpoint import Checkpointer
+from mnse_jax.runner.checkpoint import Checkpointer
 from mnse_jax.training import make_trainer
 from mnse_jax.training.programs import commit
 

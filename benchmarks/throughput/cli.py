@@ -17,7 +17,7 @@ import jax
 from benchmarks.throughput.cases import brax_case, compile_case, ours_case, physics_case, sampled_case, update_case
 from benchmarks.throughput.settings import JSON_NAME, floats, ints, parse, words
 from mnse_jax.envs import make as make_env
-from mnse_jax.host.provenance import provenance
+from mnse_jax.runner.provenance import provenance
 
 
 @dataclass

@@ -79,7 +79,7 @@ def main(argv: list[str] | None = None) -> None:
     if args.plan:
         print("\n".join(plan(specs, args.repeats, args.budget_s, args.gpus)))
         return None
-    from mnse_jax.host.provenance import provenance
+    from mnse_jax.runner.provenance import provenance
 
     args.out.mkdir(parents=True, exist_ok=True)
     jobs = [(s, args.seed + r) for r in range(args.repeats) for s in specs]  # a repeat of every config, then the next

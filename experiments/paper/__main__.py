@@ -19,7 +19,7 @@ import sys
 from pathlib import Path
 
 from experiments.paper import figures, grid, runner, summary
-from mnse_jax.host.provenance import provenance
+from mnse_jax.runner.provenance import provenance
 
 DEFAULTS = {
     "fig3": (

@@ -16,8 +16,8 @@ from pathlib import Path
 
 from experiments.paper.grid import Job
 from mnse_jax.config.cli import parse_args
-from mnse_jax.host.metrics import read_metrics
-from mnse_jax.training.loop import CONFIG_FILE, METRICS_FILE, run
+from mnse_jax.runner.loop import CONFIG_FILE, METRICS_FILE, run
+from mnse_jax.runner.metrics import read_metrics
 
 JOB_FILE = "job.json"
 MIN_START_S = 60.0  # a job is not started with less budget left than this

@@ -12,8 +12,8 @@ from typing import Any
 import numpy as np
 
 from experiments.paper.runner import JOB_FILE
-from mnse_jax.host.metrics import read_metrics
-from mnse_jax.training.loop import METRICS_FILE
+from mnse_jax.runner.loop import METRICS_FILE
+from mnse_jax.runner.metrics import read_metrics
 
 RETURN = "eval/episode_return"
 

@@ -21,7 +21,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from mnse_jax.analysis.stats import bootstrap_ci
-from mnse_jax.host.metrics import read_metrics
+from mnse_jax.runner.metrics import read_metrics
 
 __all__ = ["curve", "plot_learning_curves", "plot_metric_grid", "plot_run_curves", "run_curves_figure", "seed_curves"]
 

@@ -41,7 +41,7 @@ WORDS = ("beats", "ahead, not significant", "level", "behind, not significant", 
 
 def eval_curve(run_dir: Path) -> tuple[np.ndarray, np.ndarray]:
     """The evaluation steps (E,) and per-seed returns (E, K) of a run directory's metrics.jsonl."""
-    from mnse_jax.host.metrics import read_metrics
+    from mnse_jax.runner.metrics import read_metrics
 
     path = Path(run_dir) / "metrics.jsonl"
     if not path.is_file():

@@ -21,6 +21,7 @@ from mnse_jax.agents.mnse.config import ALGORITHM_1
 from mnse_jax.agents.registry import SECTIONS, section_fields
 from mnse_jax.config.checks import ConfigError
 from mnse_jax.config.train_config import TOP_FIELDS, TrainConfig, as_dict, build
+from mnse_jax.core.jsonable import to_jsonable
 
 CONFIG_FILE = "config.yaml"  # a run directory's saved configuration (written by the host loop)
 # What `run` takes on resume: the run's length and keys that do not change what the run computes (docs/failures.md).
@@ -28,9 +29,28 @@ RESUMABLE = frozenset(
     {"resume", "total_steps", "eval_every", "checkpoint_every", "progress", "compile_cache", "parallel_compile"}
     | {"devices", "distributed", "connect_timeout_s", "stall_timeout_s"}
 )
+IGNORED = RESUMABLE | {"run_dir"}  # run_dir: the directory may have moved; resume names where it is now
 # Section keys whose default changed: a saved section without the key ran with the old value, so resume fills that
 # in (the new default would silently change what a resumed run computes).
 FORMER_DEFAULTS = {"mnse": ALGORITHM_1}
+
+
+def run_record(config: TrainConfig) -> dict[str, Any]:
+    """The configuration as the checkpoints' metadata holds it: JSON values, the buffer as its capacity."""
+    values = as_dict(config)
+    values["buffer_size"] = config.buffer_capacity
+    return to_jsonable({k: v for k, v in values.items() if k not in IGNORED})
+
+
+def flat_record(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
+    """A nested record as one level of dotted keys (`mnse.theta_lr`)."""
+    out: dict[str, Any] = {}
+    for key, value in values.items():
+        if isinstance(value, dict):
+            out.update(flat_record(value, f"{prefix}{key}."))
+        else:
+            out[prefix + key] = value
+    return out
 
 
 def schema() -> DictConfig:

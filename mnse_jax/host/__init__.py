@@ -1,2 +1,2 @@
-"""The host side of a run: atomic checkpoints, the metrics log (and TensorBoard), provenance records, signal handling,
-ending the process from a helper thread, and the CPU thread pool setting."""
+"""Process-wide settings made before the heavy imports: the CPU thread pool (`cpu_threads`) and MuJoCo's OpenGL
+backend (`gl_backend`). The host side of a training run is `mnse_jax.runner`."""

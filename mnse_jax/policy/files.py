@@ -20,7 +20,7 @@ import numpy as np
 import orbax.checkpoint as ocp
 
 from mnse_jax.config import ConfigError, TrainConfig
-from mnse_jax.config.files import config_from_yaml
+from mnse_jax.config.files import IGNORED, config_from_yaml, flat_record, run_record
 from mnse_jax.policy.network import (
     _EXTRA,
     EXPORT_FILE,
@@ -203,9 +203,7 @@ def read_policy_file(path: Path) -> tuple[TrainConfig, int, int, Leaves]:
 def check_same_run(file_config: TrainConfig, config: TrainConfig, path: Path) -> None:
     """ConfigError (one line) unless the policy file at `path` is of the run `config` (the directory's) describes:
     the same values in every key but those a resume may change."""
-    from mnse_jax.training.resume import IGNORED, _flat, run_record
-
-    mine, theirs = _flat(run_record(file_config)), _flat(run_record(config))
+    mine, theirs = flat_record(run_record(file_config)), flat_record(run_record(config))
     differ = [k for k in sorted(set(mine) | set(theirs)) if k not in IGNORED and mine.get(k) != theirs.get(k)]
     if differ:
         shown = ", ".join(f"{k} {mine.get(k)!r} in the file, {theirs.get(k)!r} in config.yaml" for k in differ[:3])

@@ -2,7 +2,7 @@
 
 `compile_trainer` vmaps the trainer's pure per-seed functions over the runs (seeds, times the values of a sweep
 such as `noveld.coefs`) and jits them; `compile_ahead` compiles all four concurrently before a run starts. The host
-loop (`training.loop`) and the benchmarks both build their programs here.
+loop (`runner.loop`) and the benchmarks both build their programs here.
 """
 
 from __future__ import annotations
@@ -111,7 +111,7 @@ def compile_ahead(
     `timings`, if given, receives per program the seconds since the call when its lowering started and ended and
     when its compile ended (`lower_start`, `lower_end`, `compiled`), to show the critical path.
 
-    `spec` gives the abstract state the next program is lowered for (`training.sharding.Layout.spec` when sharded).
+    `spec` gives the abstract state the next program is lowered for (`runner.sharding.Layout.spec` when sharded).
     """
     start = time.perf_counter()
     clock = lambda: time.perf_counter() - start

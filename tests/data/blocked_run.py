@@ -14,9 +14,9 @@ from typing import Any
 import jax
 import numpy as np
 
-from mnse_jax.host.checkpoint import Checkpointer
+from mnse_jax.runner import loop
+from mnse_jax.runner.checkpoint import Checkpointer
 from mnse_jax.train import main
-from mnse_jax.training import loop
 
 WHERE, AFTER = sys.argv[1], int(sys.argv[2])
 _calls = [0]

@@ -13,11 +13,11 @@ import jax
 import numpy as np
 
 from mnse_jax.config import ConfigError, TrainConfig
-from mnse_jax.host.metrics import read_metrics
+from mnse_jax.runner.loop import run
+from mnse_jax.runner.metrics import read_metrics
+from mnse_jax.runner.sharding import Layout
 from mnse_jax.training import make_trainer
-from mnse_jax.training.loop import run
 from mnse_jax.training.programs import compile_trainer, seed_keys
-from mnse_jax.training.sharding import Layout
 
 TINY = dict(algo="sac", env="pointmass", num_envs=8, hidden=(32, 32), total_steps=1_200, learning_starts=400)
 TINY.update(log_every=400, eval_every=800, checkpoint_every=400, progress=False)

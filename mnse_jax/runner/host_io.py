@@ -1,5 +1,5 @@
 """The host loop's small helpers: metrics to Python numbers, the learning curve, the file names (the progress bar:
-`training.progress`)."""
+`runner.progress`)."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ from typing import Any
 import jax
 import numpy as np
 
-from mnse_jax.host.metrics import read_metrics
+from mnse_jax.runner.metrics import read_metrics
 
 METRICS_FILE = "metrics.jsonl"
 CURVE_FILE = "learning_curve.png"

@@ -30,7 +30,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 
 from mnse_jax.config import ConfigError, TrainConfig
-from mnse_jax.training import distributed
+from mnse_jax.runner import distributed
 from mnse_jax.training.base import Trainer
 from mnse_jax.training.programs import Compiled, _init_runs, commit, committed_spec, compile_trainer, seed_keys
 

@@ -1,6 +1,6 @@
 """How and where a result file was made: one record with the same keys for every script that writes results.
 
-    from mnse_jax.host.provenance import provenance
+    from mnse_jax.runner.provenance import provenance
     summary = {"provenance": provenance(), ...}
 
 Keys: `command` (the command line), `date` (UTC, ISO 8601), `device` (JAX's default device: kind and platform),

@@ -15,11 +15,8 @@ import json
 from pathlib import Path
 from typing import Any
 
-from mnse_jax.config import ConfigError, TrainConfig, as_dict
-from mnse_jax.config.files import RESUMABLE
-from mnse_jax.host.metrics import to_jsonable
-
-IGNORED = RESUMABLE | {"run_dir"}  # run_dir: the directory may have moved; resume names where it is now
+from mnse_jax.config import ConfigError, TrainConfig
+from mnse_jax.config.files import IGNORED, RESUMABLE, flat_record, run_record
 
 
 def resumed_config(saved: TrainConfig, given: TrainConfig, resume_dir: Path) -> TrainConfig:
@@ -38,13 +35,6 @@ def resumed_config(saved: TrainConfig, given: TrainConfig, resume_dir: Path) -> 
     return config
 
 
-def run_record(config: TrainConfig) -> dict[str, Any]:
-    """The configuration as the checkpoints' metadata holds it: JSON values, the buffer as its capacity."""
-    values = as_dict(config)
-    values["buffer_size"] = config.buffer_capacity
-    return to_jsonable({k: v for k, v in values.items() if k not in IGNORED})
-
-
 def saved_record(checkpoints: Path) -> dict[str, Any] | None:
     """The configuration record of the newest checkpoint whose metadata reads; None if none has one.
 
@@ -61,23 +51,13 @@ def saved_record(checkpoints: Path) -> dict[str, Any] | None:
     return None
 
 
-def _flat(values: dict[str, Any], prefix: str = "") -> dict[str, Any]:
-    out: dict[str, Any] = {}
-    for key, value in values.items():
-        if isinstance(value, dict):
-            out.update(_flat(value, f"{prefix}{key}."))
-        else:
-            out[prefix + key] = value
-    return out
-
-
 def check_same_run(config: TrainConfig, resume_dir: Path) -> None:
     """ConfigError (one line) naming every key in which `config` differs from what the checkpoints were trained
     with (see the module doc)."""
     saved = saved_record(resume_dir / "checkpoints")
     if saved is None:
         return
-    before, now = _flat(saved), _flat(run_record(config))
+    before, now = flat_record(saved), flat_record(run_record(config))
     # A key only one side has was added or removed since the checkpoint was written: it is not a change of this run.
     changed = [k for k in sorted(set(before) & set(now)) if k not in IGNORED and before[k] != now[k]]
     if not changed:

@@ -19,31 +19,31 @@ from pathlib import Path
 import jax
 
 from mnse_jax.config import ConfigError, TrainConfig
-from mnse_jax.config.files import CONFIG_FILE, load_saved_config, save_config
+from mnse_jax.config.files import CONFIG_FILE, load_saved_config, run_record, save_config
 from mnse_jax.host import cpu_threads
-from mnse_jax.host.checkpoint import Checkpointer, CheckpointMismatch
-from mnse_jax.host.hard_exit import whole_writes
-from mnse_jax.host.interrupt import GracefulInterrupt
-from mnse_jax.host.metrics import drop_records_after
-from mnse_jax.host.tensorboard import metrics_writer
 from mnse_jax.policy.files import write_export
 from mnse_jax.policy.network import EXPORT_FILE
-from mnse_jax.training import distributed, guard, rundir, watchdog
-from mnse_jax.training.base import LoopState, Trainer
-from mnse_jax.training.failures import quiet_writes, run_errors, start_errors
-from mnse_jax.training.host_io import (  # noqa: F401 (CURVE_FILE, METRICS_FILE: names of this module)
+from mnse_jax.runner import distributed, diverged, rundir, watchdog
+from mnse_jax.runner.checkpoint import Checkpointer, CheckpointMismatch
+from mnse_jax.runner.failures import quiet_writes, run_errors, start_errors
+from mnse_jax.runner.hard_exit import whole_writes
+from mnse_jax.runner.host_io import (  # noqa: F401 (CURVE_FILE, METRICS_FILE: names of this module)
     CURVE_FILE,
     METRICS_FILE,
     NoWriter,
     host_values,
     plot_curve,
 )
-from mnse_jax.training.memory import check_fits
+from mnse_jax.runner.interrupt import GracefulInterrupt
+from mnse_jax.runner.memory import check_fits
+from mnse_jax.runner.metrics import drop_records_after
+from mnse_jax.runner.progress import Progress
+from mnse_jax.runner.resume import check_same_run, resumed_config
+from mnse_jax.runner.sharding import Layout
+from mnse_jax.runner.stops import EXIT_STALLED, RunStatus
+from mnse_jax.runner.tensorboard import metrics_writer
+from mnse_jax.training.base import LoopState, Trainer
 from mnse_jax.training.programs import compile_ahead, parallel_compile_on
-from mnse_jax.training.progress import Progress
-from mnse_jax.training.resume import check_same_run, resumed_config, run_record
-from mnse_jax.training.sharding import Layout
-from mnse_jax.training.stops import EXIT_STALLED, RunStatus
 from mnse_jax.training.trainers import make_trainer
 
 
@@ -121,7 +121,7 @@ def run(
 
     `max_chunks` stops after that many chunks of this call (the run stays resumable), for tests and time budgets.
     `config.compile_cache` is enabled before anything compiles (see `enable_compile_cache`). A first SIGINT/SIGTERM
-    during the chunks stops after the chunk's checkpoint, a second ends the process at once (`mnse_jax.host.interrupt`);
+    during the chunks stops after the chunk's checkpoint, a second ends the process at once (`runner.interrupt`);
     one before the first chunk raises `interrupt.Interrupted` (a KeyboardInterrupt), or with `exit_on_signal` (the
     command line) ends the process at once with one line. `config.stall_timeout_s` bounds every chunk and evaluation.
     """
@@ -259,10 +259,10 @@ def _run_locked(
                     with guarded(f"the evaluation after chunk {chunk + 1}"):
                         record.update(host_values(layout.host_metrics(fns.evaluate(state)), runs))
                     eval_s = time.perf_counter() - now
-                diverged = guard.mark(record, runs)
+                bad = diverged.mark(record, runs)
                 with whole_writes():
                     writer.write({"chunk": chunk + 1, **labels, **record})
-                guard.stop_if_diverged(diverged, record, run_dir, ckpt.latest_step(), config.run_labels)
+                diverged.stop_if_diverged(bad, record, run_dir, ckpt.latest_step(), config.run_labels)
                 chunks_done = status.chunks_done = chunk + 1
                 progress.chunk_done(record, now - chunk_start, eval_s)
                 interrupted = distributed.any_process(stop.requested)  # every process stops at the same chunk

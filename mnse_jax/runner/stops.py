@@ -1,7 +1,7 @@
 """The one-line messages of a run stopped from outside (signals) or by its stall watchdog, and what they name.
 
 The host loop keeps a `RunStatus` current (the run directory, chunks done, the newest committed checkpoint); the
-signal-reading thread (`host.interrupt`) and the watchdog thread (`training.watchdog`) read it when they end the
+signal-reading thread (`runner.interrupt`) and the watchdog thread (`runner.watchdog`) read it when they end the
 process, which can happen while the main thread is blocked inside a compiled XLA call.
 """
 
@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from mnse_jax.training.failures import EXIT_STALLED
+from mnse_jax.runner.failures import EXIT_STALLED
 
 __all__ = ["EXIT_STALLED", "RunStatus"]
 

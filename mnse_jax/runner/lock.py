@@ -6,7 +6,7 @@ file records the holder's pid, host and start time, which a second run names in 
 system without `flock` (some network mounts) the recorded pid and host decide: a live pid on this host holds the
 directory, anything else is stale and taken over. A running run never deletes the file; releasing the lock removes
 it, while still holding it (so a finished run directory has no `run.lock`), as does a start that fails before
-writing anything (`training.rundir`); a run that then finds it holds a removed file locks the new one, so two runs
+writing anything (`runner.rundir`); a run that then finds it holds a removed file locks the new one, so two runs
 never hold two files of the same name.
 """
 

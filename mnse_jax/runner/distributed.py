@@ -4,7 +4,7 @@
 from `JAX_COORDINATOR_ADDRESS` with `JAX_NUM_PROCESSES` and `JAX_PROCESS_ID`, or what JAX detects itself (SLURM
 with more than one task, Open MPI's `mpirun`, Kubernetes jobs, Cloud TPU); without one the run stays a single
 process. `distributed=off` (the default) never initializes. It must happen before anything runs on a device, so
-`training.loop.run` calls `initialize` first thing.
+`runner.loop.run` calls `initialize` first thing.
 
 Every process runs the same host loop on the same (gathered) metrics, so every process takes the same decisions;
 only process 0 writes the run directory's files (config, metrics, layout, figure, lock), and orbax writes the
@@ -21,8 +21,8 @@ import jax
 import numpy as np
 
 from mnse_jax.config import ConfigError, TrainConfig
-from mnse_jax.training import watchdog
-from mnse_jax.training.failures import EXIT_BAD_INPUT
+from mnse_jax.runner import watchdog
+from mnse_jax.runner.failures import EXIT_BAD_INPUT
 
 MODES = ("auto", "off")
 # Environment variables that say "this process is one of several" (besides JAX_COORDINATOR_ADDRESS).

@@ -12,7 +12,7 @@ states, brax `State`.
 
 `restore_newest` resumes from the newest checkpoint that restores: a damaged one (a truncated array file or
 metadata, a half-deleted folder) is reported in one line and moved to `<directory>.damaged/<step>` (or `<step>.1`,
-... if that step was damaged before: `mnse_jax.host.damaged`), kept for inspection, out of the way of later saves, and
+... if that step was damaged before: `mnse_jax.runner.damaged`), kept for inspection, out of the way of later saves, and
 the next older one is tried.
 
 Restore checks the target against the checkpoint's own metadata and raises ValueError on any missing / extra
@@ -38,8 +38,8 @@ import orbax.checkpoint as ocp
 from orbax.checkpoint import checkpoint_managers
 from orbax.checkpoint.checkpoint_manager import DEFAULT_ITEM_NAME
 
-from mnse_jax.host.damaged import aside_path, describe
-from mnse_jax.host.metrics import to_jsonable
+from mnse_jax.core.jsonable import to_jsonable
+from mnse_jax.runner.damaged import aside_path, describe
 
 __all__ = ["CheckpointMismatch", "Checkpointer"]
 
@@ -149,7 +149,7 @@ class Checkpointer:
         """Write `state` as checkpoint `step` (must exceed every existing step) with optional `metadata`.
 
         metadata: small JSON-able dict (config, env_steps, wall time...); numpy / jax scalars are converted
-        and NaN / inf become None as in `mnse_jax.host.metrics.to_jsonable`. With `wait=False` the write finishes
+        and NaN / inf become None as in `mnse_jax.runner.metrics.to_jsonable`. With `wait=False` the write finishes
         in the background (see module docstring).
         """
         try:

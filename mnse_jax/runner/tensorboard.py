@@ -16,7 +16,7 @@ from types import TracebackType
 from typing import Any
 
 from mnse_jax.config import TrainConfig
-from mnse_jax.host.metrics import MetricsWriter
+from mnse_jax.runner.metrics import MetricsWriter
 
 FOLDER = "tensorboard"
 SKIPPED = ("chunk", "env_steps", "nonfinite")  # the step itself, and what is not a scalar series

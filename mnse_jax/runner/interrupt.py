@@ -11,7 +11,7 @@ Usage::
 The first SIGINT, SIGTERM (what `timeout`, `kill` and batch schedulers send) or SIGHUP (a closed terminal) while
 `graceful` sets `.requested` and `.signal` (its number) and prints one line at once, on a line of its own when
 stderr is a terminal with a progress bar on it. A second signal ends the process at once with one line
-(`abort(signum)` says what is kept) and exit status 128 + its number (`mnse_jax.host.hard_exit`), even while the
+(`abort(signum)` says what is kept) and exit status 128 + its number (`mnse_jax.runner.hard_exit`), even while the
 main thread is blocked in a computation that never returns: the signals are read by a helper thread
 (`signal.set_wakeup_fd`), since Python runs its signal handlers only between bytecodes of the main thread. While not
 `graceful` (start-up: building, compiling; nothing to checkpoint yet) the first signal already ends the run: with
@@ -38,7 +38,7 @@ from collections.abc import Callable, Sequence
 from types import FrameType, TracebackType
 from typing import Any
 
-from mnse_jax.host.hard_exit import hard_exit
+from mnse_jax.runner.hard_exit import hard_exit
 
 __all__ = ["STOP_SIGNALS", "GracefulInterrupt", "Interrupted", "exit_on_signals", "install_for_commands", "signal_name"]
 

@@ -5,7 +5,7 @@
         state, metrics = fns.chunk(state)      # may block in XLA forever
 
 If the step is still running after its seconds, the watchdog's daemon thread writes the line that `message()`
-returns and ends the process with `status` (`mnse_jax.host.hard_exit`): it fires even while the main thread is blocked
+returns and ends the process with `status` (`mnse_jax.runner.hard_exit`): it fires even while the main thread is blocked
 inside a compiled XLA call, where no Python exception or signal handler can run. `seconds=None` sets no deadline.
 """
 
@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 
-from mnse_jax.host.hard_exit import hard_exit
+from mnse_jax.runner.hard_exit import hard_exit
 
 __all__ = ["Watchdog", "shared"]
 

@@ -19,10 +19,10 @@ from collections.abc import Iterator
 from pathlib import Path
 
 from mnse_jax.config import ConfigError
-from mnse_jax.host.hard_exit import cleanup_on_hard_exit
-from mnse_jax.host.metrics import read_metrics
-from mnse_jax.training.failures import start_errors
-from mnse_jax.training.lock import LOCK_FILE, RunLock
+from mnse_jax.runner.failures import start_errors
+from mnse_jax.runner.hard_exit import cleanup_on_hard_exit
+from mnse_jax.runner.lock import LOCK_FILE, RunLock
+from mnse_jax.runner.metrics import read_metrics
 
 FILES = ("config.yaml", "layout.json", "metrics.jsonl")  # the files of a run, written by process 0
 OUTPUTS = ("policy.msgpack", "learning_curve.png")  # written at a run's end: a user may have kept them alone
