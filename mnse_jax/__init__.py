@@ -27,7 +27,7 @@ from mnse_jax.config import TrainConfig  # noqa: E402
 from mnse_jax.core import entropy, networks  # noqa: E402
 from mnse_jax.envs import make as make_env  # noqa: E402
 from mnse_jax.policy import load_policy  # noqa: E402
-from mnse_jax.runner import RunResult, run  # noqa: E402
+from mnse_jax.runner.loop import RunResult, run  # noqa: E402
 from mnse_jax.training import Trainer, TrainState, make_trainer  # noqa: E402
 
 __version__ = "0.1.0"

@@ -121,7 +121,7 @@ def test_no_module_over_300_lines():
 
 def test_documented_public_api_imports():
     from mnse_jax import RunResult, TrainConfig, Trainer, TrainState, make_env, make_trainer, run
-    from mnse_jax.runner import run as runner_run
+    from mnse_jax.runner.loop import run as runner_run
     from mnse_jax.training import make_trainer as training_make_trainer
 
     assert callable(make_trainer) and callable(run) and callable(make_env)
