@@ -13,9 +13,10 @@ import numpy as np
 import pytest
 from scipy.stats import norm as scipy_norm
 
+from mnse_jax.agents.ppo.agent import OBS_CLIP, make_agent
 from mnse_jax.agents.ppo.losses import clipped_surrogate, gae, make_ppo_loss, value_error
 from mnse_jax.config import ConfigError, TrainConfig
-from mnse_jax.core.types import Transition
+from mnse_jax.core.types import OnPolicyAgent, Transition
 from mnse_jax.runner.loop import run
 from mnse_jax.runner.metrics import read_metrics
 from mnse_jax.training import make_trainer
@@ -156,6 +157,66 @@ def test_gae_matches_python_loop(jit):
     expected = gae_reference(r, v, nv, disc, done, 0.9, 0.8)
     np.testing.assert_allclose(adv, expected, rtol=1e-5, atol=1e-5)
     np.testing.assert_allclose(ret, expected + v, rtol=1e-5, atol=1e-5)
+
+
+# --- the agent: what the on-policy trainer reads from it, and the networks' observation clip
+
+
+def value_mlp_numpy(params: dict, obs: np.ndarray) -> np.ndarray:
+    """PPO's value network (tanh hidden layers, linear output) in float64 numpy."""
+    layers = params["params"]["OrthoMLP_0"]
+    x = obs.astype(np.float64)
+    for i in range(len(layers)):
+        dense = layers[f"Dense_{i}"]
+        x = x @ np.asarray(dense["kernel"], np.float64) + np.asarray(dense["bias"], np.float64)
+        x = np.tanh(x) if i < len(layers) - 1 else x
+    return x[..., 0]
+
+
+def test_ppo_agent_carries_its_schedule_value_head_and_gae():
+    """The `OnPolicyAgent` fields come from the `ppo.*` section; its value head and advantages match numpy."""
+    section = {"ppo.unroll_length": 6, "ppo.minibatches": 3, "ppo.epochs": 5, "ppo.gae_lambda": 0.7}
+    config = ppo(
+        num_envs=4, hidden=(8, 8), activation="tanh", normalize_obs=False, **section, **{"ppo.normalize_reward": False}
+    )
+    agent = make_agent(config, 3, 2)
+    assert isinstance(agent, OnPolicyAgent)
+    assert (agent.unroll_length, agent.epochs, agent.minibatches, agent.normalize_reward) == (6, 5, 3, False)
+    assert config.steps_per_chunk % agent.unroll_length == 0
+    rng = np.random.default_rng(2)
+    T, E = 6, 4
+    r, v, nv = (rng.normal(size=(T, E)).astype(np.float32) for _ in range(3))
+    done = (rng.random((T, E)) < 0.3).astype(np.float32)
+    disc = 1.0 - done * (rng.random((T, E)) < 0.5)
+    rollout = Transition(obs=None, action=None, reward=r, discount=disc, next_obs=None, extras={"done": done})
+    adv, ret = agent.advantages(rollout, v, nv)
+    expected = gae_reference(r, v, nv, disc, done, config.gamma, 0.7)
+    np.testing.assert_allclose(adv, expected, rtol=1e-5, atol=1e-5)
+    np.testing.assert_allclose(ret, expected + v, rtol=1e-5, atol=1e-5)
+    state = agent.init(jax.random.PRNGKey(0))
+    obs = rng.normal(size=(5, 3)).astype(np.float32)
+    np.testing.assert_allclose(agent.value(state, obs), value_mlp_numpy(state.params["value"], obs), rtol=1e-5)
+
+
+@pytest.mark.parametrize("normalize_obs", [True, False])
+def test_networks_clip_the_normalized_observation(normalize_obs):
+    """With `normalize_obs`, both networks see the observation clipped to +-OBS_CLIP (VecNormalize's clip_obs), so
+    the trainer, the evaluation and a loaded policy all clip; raw observations are never clipped."""
+    agent = make_agent(ppo(hidden=(8, 8), activation="tanh", normalize_obs=normalize_obs), 3, 2)
+    state = agent.init(jax.random.PRNGKey(0))
+    obs = np.array([[25.0, -0.5, -40.0], [3.0, 11.0, 0.2]], np.float32)
+    clipped = np.clip(obs, -OBS_CLIP, OBS_CLIP)
+    value, value_clipped = agent.value(state, obs), agent.value(state, clipped)
+    np.testing.assert_allclose(value_clipped, value_mlp_numpy(state.params["value"], clipped), rtol=1e-5)
+    key = jax.random.PRNGKey(1)
+    u, u_clipped = agent.act(state, obs, key)[1]["u"], agent.act(state, clipped, key)[1]["u"]
+    if normalize_obs:
+        np.testing.assert_array_equal(value, value_clipped)
+        np.testing.assert_array_equal(u, u_clipped)
+        np.testing.assert_array_equal(agent.mode(state, obs), agent.mode(state, clipped))
+    else:
+        np.testing.assert_allclose(value, value_mlp_numpy(state.params["value"], obs), rtol=1e-5)
+        assert not np.allclose(value, value_clipped) and not np.allclose(u, u_clipped)
 
 
 # --- the rollout inside the trainer

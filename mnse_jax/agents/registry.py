@@ -1,10 +1,11 @@
 """The algorithm registry: one line per algorithm, the only place that lists them.
 
 An algorithm is one folder `mnse_jax/agents/<name>/`: `agent.py` with `make_agent(config, obs_size, act_size)`
-(and, optionally, `step_metrics(extras, config, eap)`), `losses.py` where it has losses of its own, and
-`config.py` with its configuration section (a frozen `Section`, set with dotted keys `<name>.key=value`). Its
-registry line names the trainer that runs it, the sections it reads and the agent-state leaves a sweep may set.
-`TrainConfig` gets one field per section listed here, so adding an algorithm is its folder plus one line below.
+returning an `Agent` (an `OnPolicyAgent` for the on-policy trainer; `core.types`) and, optionally,
+`step_metrics(extras, config, eap)`; `losses.py` where it has losses of its own; `config.py` with its configuration
+section (a frozen `Section`, set with dotted keys `<name>.key=value`). Its registry line names the trainer that runs
+it, the sections it reads, the agent-state leaves a sweep may set and, on-policy, its rollout length. `TrainConfig`
+gets one field per section listed here, so adding an algorithm is its folder plus one line below.
 
 The registry imports only the sections (no jax): the configuration reads it, and the agent module is imported when
 a trainer builds the agent (`Algorithm.make_agent`).
@@ -14,18 +15,22 @@ from __future__ import annotations
 
 import dataclasses
 import importlib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, KeysView, Mapping
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from types import MappingProxyType, ModuleType
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 from mnse_jax.agents.minred.config import MinRedConfig
 from mnse_jax.agents.mnse.config import MNSEConfig
 from mnse_jax.agents.noveld.config import NovelDConfig
-from mnse_jax.agents.ppo.config import PPOConfig
+from mnse_jax.agents.ppo.config import PPOConfig, unroll_length
 from mnse_jax.agents.sac.config import SACConfig
 from mnse_jax.agents.td3.config import TD3Config
 from mnse_jax.config.checks import Section
+
+if TYPE_CHECKING:
+    from mnse_jax.core.types import Agent
 
 
 @dataclass(frozen=True)
@@ -44,6 +49,21 @@ class Algorithm:
     `{"noveld.coefs": "bonus_coef"}`: with `noveld.coefs=[a, b]`, run i's agent gets `bonus_coef = coefs[i // seeds]`
     (`TrainConfig.sweep_values`, `TrainConfig.run_sweep_values`); the key's field is a tuple of floats or None.
     """
+    unroll: Callable[[Any], int] | None = None
+    """On-policy (required there): `config -> vector steps per rollout`, e.g. PPO's `ppo.unroll_length`; the
+    schedule (`TrainConfig.steps_per_chunk`) and the memory estimate read it without building the agent."""
+    package: str | None = None
+    """The package holding its `agent.py`; None: `mnse_jax.agents.<name>` (another one only for a test's toy)."""
+
+    def __post_init__(self) -> None:
+        if (self.trainer == "on_policy") != (self.unroll is not None):
+            raise ValueError(f"algorithm {self.name!r}: an on_policy trainer needs unroll=, an off_policy one none")
+
+    def unroll_length(self, config: Any) -> int:
+        """Vector steps per rollout of `config`; a ValueError for an off-policy algorithm (it has no rollouts)."""
+        if self.unroll is None:
+            raise ValueError(f"algo={self.name!r} is off-policy: it has no rollout length")
+        return self.unroll(config)
 
     @property
     def sections(self) -> tuple[str, ...]:
@@ -53,11 +73,11 @@ class Algorithm:
     @property
     def module(self) -> ModuleType:
         """Its `agents/<name>/agent.py`, imported now."""
-        return importlib.import_module(f"mnse_jax.agents.{self.name}.agent")
+        return importlib.import_module(f"{self.package or f'mnse_jax.agents.{self.name}'}.agent")
 
     @property
-    def make_agent(self) -> Callable[..., Any]:
-        """Its agent factory `(config, obs_size, act_size) -> Agent` (PPO: its own agent type)."""
+    def make_agent(self) -> Callable[[Any, int, int], Agent]:
+        """Its agent factory `(config, obs_size, act_size) -> Agent` (an `OnPolicyAgent` for `on_policy`)."""
         return self.module.make_agent
 
     @property
@@ -66,20 +86,20 @@ class Algorithm:
         return getattr(self.module, "step_metrics", None)
 
 
-ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType(
-    {
-        a.name: a
-        for a in (
-            Algorithm("sac", "off_policy", (SACConfig,)),
-            Algorithm("mnse", "off_policy", (SACConfig, MNSEConfig)),
-            Algorithm("td3", "off_policy", (TD3Config,)),
-            Algorithm("noveld", "off_policy", (SACConfig, NovelDConfig), sweeps={"noveld.coefs": "bonus_coef"}),
-            Algorithm("minred", "off_policy", (SACConfig, MinRedConfig), sweeps={"minred.coefs": "bonus_coef"}),
-            Algorithm("ppo", "on_policy", (PPOConfig,)),
-        )
-    }
-)
-ALGO_NAMES: tuple[str, ...] = tuple(ALGORITHMS)
+_REGISTERED: dict[str, Algorithm] = {
+    a.name: a
+    for a in (
+        Algorithm("sac", "off_policy", (SACConfig,)),
+        Algorithm("mnse", "off_policy", (SACConfig, MNSEConfig)),
+        Algorithm("td3", "off_policy", (TD3Config,)),
+        Algorithm("noveld", "off_policy", (SACConfig, NovelDConfig), sweeps={"noveld.coefs": "bonus_coef"}),
+        Algorithm("minred", "off_policy", (SACConfig, MinRedConfig), sweeps={"minred.coefs": "bonus_coef"}),
+        Algorithm("ppo", "on_policy", (PPOConfig,), unroll=unroll_length),
+    )
+}
+ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType(_REGISTERED)
+ALGO_NAMES: KeysView[str] = ALGORITHMS.keys()
+"""The `algo=` values, in registry order (a live view: `registered` adds to it)."""
 
 SECTIONS: Mapping[str, type[Section]] = MappingProxyType({c.name: c for a in ALGORITHMS.values() for c in a.configs})
 """Section key -> its dataclass, in registry order (the order of `--help`, of `TrainConfig`'s fields and of
@@ -96,3 +116,21 @@ def get(name: str) -> Algorithm:
 def section_fields(name: str) -> dict[str, Any]:
     """The dataclass fields of section `name`, by field name."""
     return {f.name: f for f in dataclasses.fields(SECTIONS[name])}  # type: ignore[arg-type]
+
+
+@contextmanager
+def registered(algorithm: Algorithm) -> Iterator[Algorithm]:
+    """`algorithm` in the registry for the duration of the block: a test's algorithm that lives outside the package.
+
+    Its sections must be registered already (`TrainConfig`'s section fields are fixed when it is defined).
+    """
+    if algorithm.name in _REGISTERED:
+        raise ValueError(f"algo={algorithm.name!r} is registered already; allowed: a new name")
+    unknown = [c.name for c in algorithm.configs if SECTIONS.get(c.name) is not c]
+    if unknown:
+        raise ValueError(f"section {unknown[0]!r} is not a registered section; allowed: {', '.join(SECTIONS)}")
+    _REGISTERED[algorithm.name] = algorithm
+    try:
+        yield algorithm
+    finally:
+        del _REGISTERED[algorithm.name]

@@ -186,7 +186,7 @@ class TrainConfig:
     def steps_per_chunk(self) -> int:
         """Vector steps in one compiled training chunk (whole rollouts for an on-policy algorithm)."""
         if self.on_policy:
-            rollout = self.ppo.unroll_length
+            rollout = algorithms.get(self.algo).unroll_length(self)  # the registry line's rollout length
             return rollout * max(1, math.ceil(self.log_every / (self.num_envs * rollout)))
         return max(1, math.ceil(self.log_every / self.num_envs))
 

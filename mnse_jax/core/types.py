@@ -1,4 +1,8 @@
-"""Shared data types: the stored transition and the agent interface every algorithm implements."""
+"""Shared data types: the stored transition and the agent interface every algorithm implements.
+
+`make_agent` of every algorithm returns an `Agent`; an on-policy algorithm's is an `OnPolicyAgent`, an `Agent` plus
+what the rollout trainer (`training.on_policy`) reads: its schedule, its value head and its advantage estimate.
+"""
 
 from __future__ import annotations
 
@@ -27,9 +31,9 @@ class Transition:
 
 @dataclass(frozen=True)
 class Agent:
-    """An off-policy algorithm as pure functions; the trainer owns environments, buffer and normalization.
+    """An algorithm as pure functions; the trainer owns environments, buffer or rollouts, and normalization.
 
-    Observations given to `act`, `mode` and `update` are already normalized.
+    Observations given to `act`, `mode` and `update` are already normalized (any clip of them is the networks').
     """
 
     init: Callable[[jax.Array], PyTree]
@@ -42,3 +46,33 @@ class Agent:
     """(state, key, B) -> uniform random environment action and its extras, used before learning starts."""
     update: Callable[[PyTree, Transition, jax.Array], tuple[PyTree, Metrics]]
     """(state, normalized batch, key) -> (new state, scalar metrics): one gradient step of every part."""
+
+
+Advantages = Callable[[Transition, jax.Array, jax.Array], tuple[jax.Array, jax.Array]]
+"""(rollout (T, E), V(obs) (T, E), V(next_obs) (T, E)) -> (advantage (T, E), value target (T, E)).
+
+The rollout's `extras["done"]` (T, E) is 1 where an episode ended (termination or time limit) and `discount` 0 only
+at a termination, so the estimate can bootstrap a truncated step from V(next_obs)."""
+
+
+@dataclass(frozen=True, kw_only=True)
+class OnPolicyAgent(Agent):
+    """An on-policy algorithm: an `Agent` whose `update` is one minibatch step on a rollout, plus what the rollout
+    trainer needs to collect and prepare that rollout (`training.on_policy` reads nothing of the algorithm's config).
+
+    The minibatches that `update` gets carry in `extras` the action's own extras, `done`, `value`, `next_value`,
+    `advantage` and `return` (all (B,)).
+    """
+
+    unroll_length: int
+    """Vector steps per rollout; the same value as the registry line's `unroll` (the schedule's rollout)."""
+    epochs: int
+    """Passes of `update` over each rollout."""
+    minibatches: int
+    """Minibatches per pass (they must divide num_envs * unroll_length)."""
+    value: Callable[[PyTree, jax.Array], jax.Array]
+    """(state, obs (..., obs_dim)) -> state value (...,), for the advantage estimate at collection time."""
+    advantages: Advantages
+    """The advantage estimate and value target of a rollout (GAE for PPO)."""
+    normalize_reward: bool = False
+    """Divide rewards by the running std of the per-env discounted return (VecNormalize's reward scaling)."""

@@ -26,6 +26,7 @@ from flax import serialization
 from mnse_jax.agents import registry as algorithms
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.core import normalization
+from mnse_jax.core.types import Agent
 
 EXPORT_FILE = "policy.msgpack"
 FORMAT = "mnse_jax.policy/1"
@@ -45,13 +46,12 @@ def _name(path: tuple[Any, ...]) -> str:
     return "/".join(parts)
 
 
-def _agent(config: TrainConfig, obs_size: int, act_size: int) -> Any:
-    """The config's agent (PPO's factory also returns its value network)."""
-    agent = algorithms.get(config.algo).make_agent(config, obs_size, act_size)
-    return agent[0] if config.on_policy else agent
+def _agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
+    """The config's agent, sized for its environment (the same type for every algorithm)."""
+    return algorithms.get(config.algo).make_agent(config, obs_size, act_size)
 
 
-def policy_leaf_names(agent: Any, obs_size: int) -> tuple[list[str], Any]:
+def policy_leaf_names(agent: Agent, obs_size: int) -> tuple[list[str], Any]:
     """The agent-state leaves `mode` and `act` read (by tracing both), and the abstract agent state."""
     abstract = jax.eval_shape(agent.init, jax.random.PRNGKey(0))
     flat = jax.tree_util.tree_flatten_with_path(abstract)[0]
@@ -123,12 +123,7 @@ def build_policy(config: TrainConfig, obs_size: int, act_size: int, runs: Leaves
     def state_and_obs(leaves: Leaves, obs: jax.Array) -> tuple[Any, jax.Array]:
         state = jax.tree.unflatten(treedef, [leaves.get(p) for p in paths])
         stats = normalization.RunningStats(*(leaves[f"obs_stats/{k}"] for k in ("count", "mean", "m2")))
-        normed = normalization.normalize(stats, obs, config.normalize_obs)
-        if config.on_policy and config.normalize_obs:  # PPO clips the normalized observation (training.on_policy)
-            from mnse_jax.training.on_policy import OBS_CLIP
-
-            normed = jnp.clip(normed, -OBS_CLIP, OBS_CLIP)
-        return state, normed
+        return state, normalization.normalize(stats, obs, config.normalize_obs)  # any clip is the networks'
 
     @jax.jit
     def mode_fn(leaves: Leaves, obs: jax.Array) -> jax.Array:

@@ -1,10 +1,11 @@
 """A rough memory estimate of a run, checked before anything compiles (`check_fits`).
 
 The bulk of a run's memory is its replay buffers (one per run: `buffer_capacity` packed float32 rows of an
-observation, the next observation, the action, the extras, reward and discount), or PPO's rollouts, plus the
-environment states. The estimate is a lower bound (no networks, optimizer states, XLA temporaries), so it refuses
-only a run that cannot fit: one that needs more than the machine's memory (the devices' memory on a GPU / TPU, the
-host's RAM on the CPU), instead of being killed by the system after minutes of start-up without a word.
+observation, the next observation, the action, the extras, reward and discount), or an on-policy algorithm's rollouts
+(`num_envs` times the rollout length of its registry line), plus the environment states. The estimate is a lower
+bound (no networks, optimizer states, XLA temporaries), so it refuses only a run that cannot fit: one that needs more
+than the machine's memory (the devices' memory on a GPU / TPU, the host's RAM on the CPU), instead of being killed by
+the system after minutes of start-up without a word.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from typing import TYPE_CHECKING
 
 import jax
 
+from mnse_jax.agents import registry as algorithms
 from mnse_jax.config import ConfigError, TrainConfig
 
 if TYPE_CHECKING:
@@ -26,7 +28,7 @@ ENV_STATE_FLOATS = 16  # per observation entry: a crude allowance for an environ
 def estimate_bytes(config: TrainConfig, obs: int, act: int) -> int:
     """Bytes of the runs' buffers (or rollouts) and environment states, `obs` / `act` the env's sizes."""
     if config.on_policy:
-        per_run = config.num_envs * config.ppo.unroll_length * (obs + act + 6)
+        per_run = config.num_envs * algorithms.get(config.algo).unroll_length(config) * (obs + act + 6)
     else:
         per_run = config.buffer_capacity * (2 * obs + 2 * act + 2)  # the extras: about one action (MNSE's e)
     per_run += config.num_envs * obs * ENV_STATE_FLOATS

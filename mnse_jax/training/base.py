@@ -2,8 +2,8 @@
 bookkeeping, the environment pair, observation normalization and the chunk scan.
 
 A trainer is pure per-seed functions of one configuration (`Trainer`); the off-policy trainer
-(`training.off_policy`) and PPO's (`training.on_policy`) build one each, and the host loop (`runner.loop`) jits
-them, vmaps them over seeds and only sees whole chunks.
+(`training.off_policy`) and the on-policy one (`training.on_policy`) build one each, and the host loop
+(`runner.loop`) jits them, vmaps them over seeds and only sees whole chunks.
 """
 
 from __future__ import annotations

@@ -8,9 +8,9 @@ from mnse_jax.agents import registry as algorithms
 from mnse_jax.config import TrainConfig
 from mnse_jax.training.base import Trainer
 from mnse_jax.training.off_policy import make_off_policy_trainer
-from mnse_jax.training.on_policy import make_ppo_trainer
+from mnse_jax.training.on_policy import make_on_policy_trainer
 
-_FACTORIES = {"off_policy": make_off_policy_trainer, "on_policy": make_ppo_trainer}
+_FACTORIES = {"off_policy": make_off_policy_trainer, "on_policy": make_on_policy_trainer}
 
 
 def make_trainer(config: TrainConfig, *, env: Env | None = None, eval_env: Env | None = None) -> Trainer:

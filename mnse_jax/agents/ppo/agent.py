@@ -1,9 +1,10 @@
-"""PPO's networks and minibatch step as an `Agent` (the on-policy trainer is `mnse_jax.training.on_policy`).
+"""PPO's networks and minibatch step as an `OnPolicyAgent` (run by the on-policy trainer, `training.on_policy`).
 
 Policy: a diagonal Gaussian with a state-independent log standard deviation (Stable-Baselines3's MlpPolicy, the
 paper's RL-Zoo baseline); the environment action is the sample clipped to [-1, 1], the log-density is that of the
 unclipped sample `u` (stored in the extras). Value: a separate MLP. Orthogonal initialization with SB3's gains
-(sqrt 2 hidden, 0.01 policy head, 1 value head). `update` is one clipped-surrogate step on a minibatch whose
+(sqrt 2 hidden, 0.01 policy head, 1 value head). With `normalize_obs`, both networks first clip the normalized
+observation to +-`OBS_CLIP` (VecNormalize's clip_obs). `update` is one clipped-surrogate step on a minibatch whose
 extras carry the collection-time log-density and value and the GAE advantage and return.
 """
 
@@ -17,11 +18,19 @@ import jax.numpy as jnp
 import optax
 from flax import struct
 
-from mnse_jax.agents.ppo.losses import gaussian_log_prob, make_ppo_loss
+from mnse_jax.agents.ppo.config import unroll_length
+from mnse_jax.agents.ppo.losses import gae, gaussian_log_prob, make_ppo_loss
 from mnse_jax.config import TrainConfig
 from mnse_jax.core.networks import ACTIVATIONS, uniform_action
-from mnse_jax.core.types import Agent, Metrics, PyTree, Transition
+from mnse_jax.core.types import Metrics, OnPolicyAgent, PyTree, Transition
 from mnse_jax.core.update import gradient_update
+
+OBS_CLIP = 10.0  # VecNormalize's clip_obs: the networks' clip of the normalized observation
+
+
+def clip_obs(obs: jax.Array, clip: float | None) -> jax.Array:
+    """`obs` clipped to [-clip, clip]; unchanged for `clip=None`."""
+    return obs if clip is None else jnp.clip(obs, -clip, clip)
 
 
 @struct.dataclass
@@ -55,9 +64,11 @@ class ClippedGaussianPolicy(nn.Module):
     hidden: Sequence[int]
     activation: str = "tanh"
     log_std_init: float = 0.0
+    obs_clip: float | None = None  # clip of the (normalized) observation before the first layer
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> tuple[jax.Array, jax.Array]:
+        obs = clip_obs(obs, self.obs_clip)
         loc = OrthoMLP(self.hidden, self.act_dim, self.activation, out_gain=0.01)(obs)
         log_std = self.param("log_std", nn.initializers.constant(self.log_std_init), (self.act_dim,))
         return loc, jnp.broadcast_to(log_std, loc.shape)
@@ -68,25 +79,28 @@ class ValueNet(nn.Module):
 
     hidden: Sequence[int]
     activation: str = "tanh"
+    obs_clip: float | None = None  # clip of the (normalized) observation before the first layer
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
-        return OrthoMLP(self.hidden, 1, self.activation, out_gain=1.0)(obs)[..., 0]
+        return OrthoMLP(self.hidden, 1, self.activation, out_gain=1.0)(clip_obs(obs, self.obs_clip))[..., 0]
 
 
-def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> tuple[Agent, ValueNet]:
-    """PPO as an `Agent` plus its value network (the trainer needs values for GAE)."""
-    policy_net = ClippedGaussianPolicy(act_size, tuple(config.hidden), config.activation, config.ppo.log_std_init)
-    value_net = ValueNet(tuple(config.hidden), config.activation)
-    tx = optax.chain(optax.clip_by_global_norm(config.ppo.max_grad_norm), optax.adam(config.ppo.lr, eps=1e-5))
+def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> OnPolicyAgent:
+    """PPO as an `OnPolicyAgent`: its rollout schedule, value head and GAE from the `ppo.*` section."""
+    ppo, hidden = config.ppo, tuple(config.hidden)
+    obs_clip = OBS_CLIP if config.normalize_obs else None
+    policy_net = ClippedGaussianPolicy(act_size, hidden, config.activation, ppo.log_std_init, obs_clip)
+    value_net = ValueNet(hidden, config.activation, obs_clip)
+    tx = optax.chain(optax.clip_by_global_norm(ppo.max_grad_norm), optax.adam(ppo.lr, eps=1e-5))
     loss = make_ppo_loss(
         policy_net.apply,
         value_net.apply,
-        clip=config.ppo.clip,
-        value_clip=config.ppo.value_clip,
-        entropy_coef=config.ppo.entropy_coef,
-        value_coef=config.ppo.value_coef,
-        normalize_advantage=config.ppo.normalize_advantage,
+        clip=ppo.clip,
+        value_clip=ppo.value_clip,
+        entropy_coef=ppo.entropy_coef,
+        value_coef=ppo.value_coef,
+        normalize_advantage=ppo.normalize_advantage,
     )
     step = gradient_update(loss, tx)
 
@@ -107,7 +121,7 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> tuple[Agent
 
     def random_act(state: PPOState, key: jax.Array, n: int) -> tuple[jax.Array, dict[str, jax.Array]]:
         u = uniform_action(key, n, act_size)
-        loc, log_std = jnp.zeros_like(u), jnp.full_like(u, config.ppo.log_std_init)
+        loc, log_std = jnp.zeros_like(u), jnp.full_like(u, ppo.log_std_init)
         return u, {"u": u, "log_prob": gaussian_log_prob(loc, log_std, u)}
 
     def update(state: PPOState, batch: Transition, key: jax.Array) -> tuple[PPOState, Metrics]:
@@ -115,4 +129,23 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> tuple[Agent
         params, opt_state, total, metrics = step(state.params, state.opt_state, batch)
         return PPOState(params=params, opt_state=opt_state), {**metrics, "loss": total}
 
-    return Agent(init=init, act=act, mode=mode, random_act=random_act, update=update), value_net
+    def value(state: PPOState, obs: jax.Array) -> jax.Array:
+        return value_net.apply(state.params["value"], obs)  # (...,)
+
+    def advantages(rollout: Transition, value: jax.Array, next_value: jax.Array) -> tuple[jax.Array, jax.Array]:
+        done = rollout.extras["done"]  # (T, E)
+        return gae(rollout.reward, value, next_value, rollout.discount, done, gamma=config.gamma, lam=ppo.gae_lambda)
+
+    return OnPolicyAgent(
+        init=init,
+        act=act,
+        mode=mode,
+        random_act=random_act,
+        update=update,
+        unroll_length=unroll_length(config),
+        epochs=ppo.epochs,
+        minibatches=ppo.minibatches,
+        value=value,
+        advantages=advantages,
+        normalize_reward=ppo.normalize_reward,
+    )

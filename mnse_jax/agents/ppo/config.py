@@ -42,3 +42,8 @@ class PPOConfig(Section):
                 f"ppo.minibatches={self.minibatches!r} does not divide num_envs * ppo.unroll_length = {rollout}; "
                 "allowed: a divisor"
             )
+
+
+def unroll_length(config: Any) -> int:
+    """Vector steps per rollout of `config` (its `ppo.unroll_length`): PPO's registry line and its agent read it."""
+    return config.ppo.unroll_length
