@@ -6,6 +6,9 @@ compile-time EAP, today's env-state pytree and so today's numbers.
 
 from __future__ import annotations
 
+import ast
+from pathlib import Path
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -14,6 +17,7 @@ from test_noveld_minred import SWEEP_TINY
 
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.envs import make
+from mnse_jax.envs.eap_state import eap_of, has_eap, with_eap
 
 # The bonus sweep's tiny pointmass run, without its MinRed keys and its seed count.
 TINY = [a for a in SWEEP_TINY if not a.startswith(("minred.", "seeds="))]
@@ -44,18 +48,19 @@ def test_cli_parses_eaps():
 
 @pytest.mark.parametrize("kind", ["saturation", "deadzone"])
 def test_traced_eap_actuator_equals_the_constant(kind):
-    """One env program with info["eap"] set per env gives the step of the constant-EAP env of each value."""
+    """One env program with its EAP set per env (`with_eap`) gives the step of the constant-EAP env of each value."""
     traced = make("pointmass", actuator=kind, eap=1.0, eap_in_state=True, auto_reset=False)
     keys = jax.random.split(jax.random.PRNGKey(0), 3)
     eaps = jnp.asarray([1.0, 0.5, 0.25], jnp.float32)  # exact in binary: the traced and the constant path agree
     state = jax.vmap(traced.reset)(keys)
-    assert state.info["eap"].shape == (3,)
-    state = state.replace(info={**state.info, "eap": eaps})
+    assert eap_of(state).shape == (3,)
+    state = with_eap(state, eaps)
+    np.testing.assert_array_equal(eap_of(state), eaps)
     action = jnp.full((3, 2), 0.7)
     nxt = jax.jit(jax.vmap(traced.step))(state, action)
     for i, eap in enumerate([1.0, 0.5, 0.25]):
         const = make("pointmass", actuator=kind, eap=eap, auto_reset=False)
-        assert "eap" not in const.reset(keys[i]).info  # without a sweep: today's pytree
+        assert not has_eap(const.reset(keys[i]))  # without a sweep: no EAP in the state
         one = jax.jit(const.step)(const.reset(keys[i]), action[i])
         np.testing.assert_array_equal(nxt.obs[i], one.obs)
         np.testing.assert_array_equal(nxt.info["redundant_fraction"][i], one.info["redundant_fraction"])
@@ -88,3 +93,41 @@ def test_swept_eaps_equal_separate_runs(tmp_path):
             np.testing.assert_allclose(got, want, rtol=2e-3, atol=1e-4, err_msg=f"{name} eap={eap}")
     losses = [[r["critic_loss"][i] for r in swept] for i in (0, 2)]
     assert not np.allclose(*losses)  # seed 0 at EAP 0.4 and at 0.2: the runs really act at different EAPs
+
+
+def test_eap_accessors_set_broadcast_and_refuse_a_state_without_one():
+    """`with_eap` broadcasts a scalar over a batched state's envs (float32), adds a scalar to a state without one,
+    and `eap_of` of a state without an EAP is a one-line error."""
+    traced = make("pointmass", actuator="deadzone", eap=0.5, eap_in_state=True, auto_reset=False)
+    state = jax.vmap(traced.reset)(jax.random.split(jax.random.PRNGKey(0), 4))
+    np.testing.assert_array_equal(eap_of(state), np.full(4, 0.5, np.float32))
+    moved = with_eap(state, 0.3)
+    assert eap_of(moved).dtype == jnp.float32 and eap_of(moved).shape == (4,)
+    np.testing.assert_array_equal(eap_of(moved), np.full(4, 0.3, np.float32))
+    const = make("pointmass", actuator="deadzone", eap=0.5, auto_reset=False).reset(jax.random.PRNGKey(0))
+    with pytest.raises(ValueError, match="carries no EAP"):
+        eap_of(const)
+    assert eap_of(with_eap(const, 0.25)).shape == ()
+
+
+def key_uses(source: str, key: str) -> list[int]:
+    """Lines of `source` that index with the string `key` (`x[key]`) or test membership of it (`key in x`)."""
+    lines = []
+    for node in ast.walk(ast.parse(source)):
+        used = (
+            (node.slice if isinstance(node, ast.Subscript) else node.left)
+            if isinstance(node, ast.Subscript | ast.Compare)
+            else None
+        )
+        if isinstance(used, ast.Constant) and used.value == key:
+            lines.append(node.lineno)
+    return lines
+
+
+def test_no_module_but_the_accessors_uses_the_state_key():
+    """The env state's EAP key is read and written in `envs/eap_state.py` only: every other module goes through
+    its accessors (the checker itself sees a use)."""
+    assert key_uses('x = s.info["eap"]\nif "eap" in s.info: pass\nd = {"eap": 1}', "eap") == [1, 2]
+    package = Path(__file__).resolve().parents[1] / "mnse_jax"
+    uses = {str(p.relative_to(package)): key_uses(p.read_text(), "eap") for p in sorted(package.rglob("*.py"))}
+    assert {name: lines for name, lines in uses.items() if lines and name != "envs/eap_state.py"} == {}

@@ -18,6 +18,8 @@ import jax.numpy as jnp
 import numpy as np
 from brax.envs.base import Env, State, Wrapper
 
+from mnse_jax.envs import eap_state
+
 ACTUATORS: tuple[str, ...] = ("none", "saturation", "deadzone")
 
 
@@ -140,15 +142,13 @@ class ActuatorWrapper(Wrapper):
 
     def eap_of(self, state: State) -> float | jax.Array:
         """The EAP that acts on ``state``: ``info["eap"]`` with ``eap_in_state``, else the constant."""
-        return state.info["eap"] if self.eap_in_state else self.eap
+        return eap_state.eap_of(state) if self.eap_in_state else self.eap
 
     def reset(self, rng: jax.Array) -> State:
         """Reset the inner env and initialise ``info["redundant_fraction"]`` to 0.0 (and ``info["eap"]``)."""
         state = self.env.reset(rng)
-        info = {**state.info, "redundant_fraction": jnp.zeros((), jnp.float32)}
-        if self.eap_in_state:
-            info["eap"] = jnp.asarray(self.eap, jnp.float32)
-        return state.replace(info=info)
+        state = state.replace(info={**state.info, "redundant_fraction": jnp.zeros((), jnp.float32)})
+        return eap_state.with_eap(state, self.eap) if self.eap_in_state else state
 
     def step(self, state: State, action: jax.Array) -> State:
         """Transform the action through the actuator, step the inner env, record the redundant share."""

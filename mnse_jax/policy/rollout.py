@@ -16,6 +16,7 @@ import numpy as np
 
 from mnse_jax.config import TrainConfig
 from mnse_jax.envs import Env, make
+from mnse_jax.envs.eap_state import with_eap
 from mnse_jax.policy.network import Policy
 from mnse_jax.training.base import env_kwargs
 
@@ -82,7 +83,7 @@ def rollout(policy: Policy, episodes: int = 1, *, key: jax.Array | None = None, 
     def run_one(leaves: dict[str, Any], keys: jax.Array, act_key: jax.Array) -> tuple[Any, Any, Any]:
         state = jax.tree.map(lambda x: x[: config.eval_episodes], jax.vmap(env.reset)(keys))
         if eap is not None:  # an EAP sweep: this run's EAP, as evaluation sets it
-            state = state.replace(info={**state.info, "eap": jnp.full_like(state.info["eap"], eap)})
+            state = with_eap(state, eap)
 
         def body(carry: tuple[Any, jax.Array, jax.Array], t: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
             state, alive, total = carry

@@ -22,6 +22,7 @@ from mnse_jax.core.types import Agent, Metrics, PyTree
 from mnse_jax.envs import Env, State
 from mnse_jax.envs import make as make_env
 from mnse_jax.envs import make_pair as make_env_pair
+from mnse_jax.envs.eap_state import eap_of, has_eap
 from mnse_jax.training.guard import finite_report
 
 Norm = Callable[[normalization.RunningStats, jax.Array], jax.Array]
@@ -159,18 +160,9 @@ def make_envs(config: TrainConfig, *, env: Env | None = None, eval_env: Env | No
     return env, eval_env
 
 
-def with_eap(env_state: State, eap: jax.Array) -> State:
-    """`env_state` (batched over envs) acting with EAP `eap` (a () scalar); needs an `eap_in_state` actuator."""
-    if "eap" not in env_state.info:
-        raise ValueError("with_eap needs an env built with eap_in_state=True (a config with eaps set)")
-    info = {**env_state.info, "eap": jnp.broadcast_to(jnp.asarray(eap, jnp.float32), env_state.info["eap"].shape)}
-    return env_state.replace(info=info)
-
-
 def run_eap(state: LoopState, config: TrainConfig) -> float | jax.Array:
     """The EAP of this run: the constant `config.eap`, or (num_envs, 1) from the env states in an `eaps` sweep."""
-    info = state.env_state.info
-    return info["eap"][:, None] if "eap" in info else config.eap
+    return eap_of(state.env_state)[:, None] if has_eap(state.env_state) else config.eap
 
 
 def observation_norm(config: TrainConfig) -> Norm:

@@ -12,7 +12,8 @@ from mnse_jax.config import TrainConfig
 from mnse_jax.core.entropy import knn_entropy
 from mnse_jax.core.types import Agent, Metrics
 from mnse_jax.envs import Env, State
-from mnse_jax.training.base import Norm, with_eap
+from mnse_jax.envs.eap_state import eap_of, has_eap, with_eap
+from mnse_jax.training.base import Norm
 
 
 def return_standard_error(returns: jax.Array) -> jax.Array:
@@ -64,8 +65,8 @@ def make_evaluate(config: TrainConfig, eval_env: Env, agent: Agent, norm: Norm) 
         # One reset for the evaluation episodes and the entropy's start states: each reset call site is another
         # copy of the MJX code for XLA to compile.
         reset = jax.vmap(eval_reset)(jnp.concatenate([eval_keys, probe_keys]))
-        if "eap" in state.env_state.info:  # an EAP sweep: evaluate at this run's EAP (every env holds the same)
-            reset = with_eap(reset, state.env_state.info["eap"][0])
+        if has_eap(state.env_state):  # an EAP sweep: evaluate at this run's EAP (every env holds the same)
+            reset = with_eap(reset, eap_of(state.env_state)[0])
         env_state = jax.tree.map(lambda x: x[: config.eval_episodes], reset)
         starts = jax.tree.map(lambda x: x[config.eval_episodes :], reset)
 

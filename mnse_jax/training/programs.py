@@ -17,7 +17,8 @@ import jax
 import jax.numpy as jnp
 
 from mnse_jax.config import TrainConfig
-from mnse_jax.training.base import Trainer, with_eap
+from mnse_jax.envs.eap_state import with_eap
+from mnse_jax.training.base import Trainer
 
 
 def seed_keys(config: TrainConfig) -> jax.Array:
