@@ -26,7 +26,8 @@ import numpy as np
 from mnse_jax.analysis.stats import summarize
 from mnse_jax.config import TrainConfig, as_dict
 from mnse_jax.config.cli import parse_args
-from mnse_jax.runner.loop import load_config, run
+from mnse_jax.config.files import load_saved_config
+from mnse_jax.runner.loop import run
 from mnse_jax.runner.metrics import read_metrics
 from mnse_jax.runner.provenance import provenance
 
@@ -99,7 +100,7 @@ def main(argv: list[str] | None = None) -> dict:
     run_dir = args.out / RUN
     wall_s = None
     if args.summarize_only:
-        config = load_config(run_dir)
+        config = load_saved_config(run_dir)
     else:
         try:
             coefs = [float(c) for c in args.coefs.split(",")]

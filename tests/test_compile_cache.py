@@ -16,7 +16,9 @@ import pytest
 
 from mnse_jax.config import ConfigError, TrainConfig
 from mnse_jax.config.cli import parse_args
-from mnse_jax.runner.loop import enable_compile_cache, load_config, resumed_config, save_config
+from mnse_jax.config.files import load_saved_config, save_config
+from mnse_jax.runner.loop import enable_compile_cache
+from mnse_jax.runner.resume import resumed_config
 
 TINY = (
     "preset=smoke",
@@ -104,7 +106,7 @@ def test_enable_compile_cache_expands_home_and_creates_the_directory(tmp_path, m
 def test_compile_cache_may_change_on_resume_and_round_trips(tmp_path):
     saved = TrainConfig.from_preset("smoke", env="pointmass")
     save_config(saved, tmp_path / "config.yaml")
-    assert load_config(tmp_path) == saved
+    assert load_saved_config(tmp_path) == saved
     given = parse_args([f"resume={tmp_path}", "compile_cache=null"])  # allowed together with resume
     assert resumed_config(saved, given, tmp_path).compile_cache is None
     with pytest.raises(ConfigError, match="cannot change it"):
@@ -112,5 +114,5 @@ def test_compile_cache_may_change_on_resume_and_round_trips(tmp_path):
     # A config.yaml written before the key existed loads with the default.
     old = [ln for ln in (tmp_path / "config.yaml").read_text().splitlines() if not ln.startswith("compile_cache:")]
     (tmp_path / "config.yaml").write_text("\n".join(old) + "\n")
-    assert load_config(tmp_path) == saved
-    assert load_config(tmp_path).compile_cache == TrainConfig.compile_cache == "~/.cache/mnse_jax/xla"
+    assert load_saved_config(tmp_path) == saved
+    assert load_saved_config(tmp_path).compile_cache == TrainConfig.compile_cache == "~/.cache/mnse_jax/xla"

@@ -26,7 +26,7 @@ def test_reward_correction_is_the_env_cost_difference(name: str) -> None:
     assert cost is not None and cost.weight == WEIGHTS[name]
     rng = np.random.default_rng(0)
     u = rng.uniform(-1, 1, size=(64, env.action_size)).astype(np.float32)
-    y = np.asarray(apply_actuator(jnp.asarray(u), 0.4, registry.DEFAULT_ACTUATOR[name]), np.float64)
+    y = np.asarray(apply_actuator(jnp.asarray(u), 0.4, registry.ENVS[name].actuator), np.float64)
     c = HALF_RANGE.get(name, 1.0)  # symmetric range: the rescaled action is c * a
     expect = WEIGHTS[name] * (np.sum((c * y) ** 2, -1) - np.sum((c * u.astype(np.float64)) ** 2, -1))
     np.testing.assert_allclose(

@@ -14,7 +14,6 @@ import jax.numpy as jnp
 import pytest
 
 from mnse_jax.envs import (
-    DEFAULT_ACTUATOR,
     ENV_NAMES,
     ENVS,
     PHYSICS_ENVS,
@@ -56,11 +55,12 @@ def test_names_unique_and_views_follow_the_entries() -> None:
     names = (*names, "pick-place", "hammer", "door-open", "assembly")
     assert names == ENV_NAMES
     assert all(name == entry.name for name, entry in ENVS.items())
-    assert dict(DEFAULT_ACTUATOR) == {n: e.actuator for n, e in ENVS.items()}
     fresh = {**dict.fromkeys(TABLE_2, False), "pointmass": True, "onestep": False}
-    assert dict(registry.DEFAULT_FRESH_RESET) == {**fresh, **dict.fromkeys(registry.METAWORLD_ENVS, True)}
-    with pytest.raises(TypeError):
-        DEFAULT_ACTUATOR["ant"] = "none"  # type: ignore[index]
+    assert {n: e.fresh_reset for n, e in ENVS.items()} == {**fresh, **dict.fromkeys(registry.METAWORLD_ENVS, True)}
+    assert all(resolve_actuator(n, "default") == e.actuator for n, e in ENVS.items())
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        ENVS["ant"].actuator = "none"  # type: ignore[misc]
+    assert not hasattr(registry, "DEFAULT_ACTUATOR") and not hasattr(registry, "DEFAULT_FRESH_RESET")
     a = ENVS["onestep"]
     with pytest.raises(ValueError, match=r"given twice: onestep$"):
         registry.register(ENVS["ant"], a, dataclasses.replace(a, fresh_reset=True))

@@ -12,8 +12,8 @@ from brax.envs.base import PipelineEnv
 from brax.envs.wrappers.training import AutoResetWrapper as BraxAutoReset
 
 from mnse_jax.envs import (
-    DEFAULT_ACTUATOR,
     ENV_NAMES,
+    ENVS,
     ActuatorWrapper,
     AutoResetWrapper,
     OneStep,
@@ -211,7 +211,7 @@ def test_redundant_fraction(kind: str, action: list[float], expected: float, jit
 @pytest.mark.parametrize("jit", [False, True])
 def test_onestep(jit: bool) -> None:
     env = make("onestep")
-    assert isinstance(env.unwrapped, OneStep) and DEFAULT_ACTUATOR["onestep"] == "none"
+    assert isinstance(env.unwrapped, OneStep) and ENVS["onestep"].actuator == "none"
     actions = jnp.array([[-0.7], [0.0], [0.42], [1.3]])
     states = _maybe_jit(jax.vmap(env.step), jit)(jax.vmap(env.reset)(jax.random.split(KEY, 4)), actions)
     np.testing.assert_allclose(np.asarray(states.info["final_obs"][:, 0]), [0.0, 0.0, 0.42, 1.0])
@@ -269,7 +269,7 @@ def test_make_validation() -> None:
         name = kwargs.pop("name")
         with pytest.raises(ValueError, match=r"=|not one of"):
             make(name, **kwargs)
-    assert set(DEFAULT_ACTUATOR) == set(ENV_NAMES)
+    assert set(ENVS) == set(ENV_NAMES)
 
 
 def test_spec_never_calls_observation_size(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -209,7 +209,7 @@ def test_cli_resume_starts_from_the_saved_configuration(tmp_path):
     """`resume=DIR` alone finishes the saved run; a resumable key given with it is checked against the saved
     values (a short smoke run extended to 1600 steps is valid, though the default learning_starts is 10000)."""
     from mnse_jax.config.cli import parse_args
-    from mnse_jax.runner.loop import save_config
+    from mnse_jax.config.files import save_config
 
     saved = tiny(total_steps=800)
     save_config(saved, tmp_path / "config.yaml")

@@ -16,7 +16,9 @@ from pathlib import Path
 
 from experiments.paper.grid import Job
 from mnse_jax.config.cli import parse_args
-from mnse_jax.runner.loop import CONFIG_FILE, METRICS_FILE, run
+from mnse_jax.config.files import CONFIG_FILE
+from mnse_jax.runner.host_io import METRICS_FILE
+from mnse_jax.runner.loop import run
 from mnse_jax.runner.metrics import read_metrics
 
 JOB_FILE = "job.json"

@@ -12,7 +12,7 @@ from typing import Any
 import numpy as np
 
 from experiments.paper.runner import JOB_FILE
-from mnse_jax.runner.loop import METRICS_FILE
+from mnse_jax.runner.host_io import METRICS_FILE
 from mnse_jax.runner.metrics import read_metrics
 
 RETURN = "eval/episode_return"

@@ -20,7 +20,7 @@ from types import MappingProxyType, ModuleType
 from typing import Any, Literal
 
 from mnse_jax.agents.minred.config import MinRedConfig
-from mnse_jax.agents.mnse.config import MNSEConfig
+from mnse_jax.agents.mnse.config import ALGORITHM_1, MNSEConfig
 from mnse_jax.agents.noveld.config import NovelDConfig
 from mnse_jax.agents.ppo.config import PPOConfig
 from mnse_jax.agents.sac.config import SACConfig
@@ -43,6 +43,12 @@ class Algorithm:
 
     `{"noveld.coefs": "bonus_coef"}`: with `noveld.coefs=[a, b]`, run i's agent gets `bonus_coef = coefs[i // seeds]`
     (`TrainConfig.sweep_values`, `TrainConfig.run_sweep_values`); the key's field is a tuple of floats or None.
+    """
+    former_defaults: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    """Section key -> {field: the value a run saved without that field used}: a section key whose default changed.
+
+    A saved `config.yaml` whose section lacks the key ran with that value, so reading it fills the value in
+    (`config.files.FORMER_DEFAULTS`): the new default would silently change what a resumed run computes.
     """
 
     @property
@@ -71,7 +77,7 @@ ALGORITHMS: Mapping[str, Algorithm] = MappingProxyType(
         a.name: a
         for a in (
             Algorithm("sac", "off_policy", (SACConfig,)),
-            Algorithm("mnse", "off_policy", (SACConfig, MNSEConfig)),
+            Algorithm("mnse", "off_policy", (SACConfig, MNSEConfig), former_defaults={"mnse": ALGORITHM_1}),
             Algorithm("td3", "off_policy", (TD3Config,)),
             Algorithm("noveld", "off_policy", (SACConfig, NovelDConfig), sweeps={"noveld.coefs": "bonus_coef"}),
             Algorithm("minred", "off_policy", (SACConfig, MinRedConfig), sweeps={"minred.coefs": "bonus_coef"}),

@@ -17,7 +17,6 @@ from omegaconf import DictConfig, OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from mnse_jax.agents import registry as algorithms
-from mnse_jax.agents.mnse.config import ALGORITHM_1
 from mnse_jax.agents.registry import SECTIONS, section_fields
 from mnse_jax.config.checks import ConfigError
 from mnse_jax.config.train_config import TOP_FIELDS, TrainConfig, as_dict, build
@@ -30,9 +29,11 @@ RESUMABLE = frozenset(
     | {"devices", "distributed", "connect_timeout_s", "stall_timeout_s"}
 )
 IGNORED = RESUMABLE | {"run_dir"}  # run_dir: the directory may have moved; resume names where it is now
-# Section keys whose default changed: a saved section without the key ran with the old value, so resume fills that
-# in (the new default would silently change what a resumed run computes).
-FORMER_DEFAULTS = {"mnse": ALGORITHM_1}
+# Section -> {key: value} where a key's default changed, as the algorithms declare it (`Algorithm.former_defaults`):
+# a saved section without the key ran with that value, so reading the file fills it in.
+FORMER_DEFAULTS: dict[str, dict[str, Any]] = {
+    name: dict(values) for a in algorithms.ALGORITHMS.values() for name, values in a.former_defaults.items()
+}
 
 
 def run_record(config: TrainConfig) -> dict[str, Any]:
@@ -109,7 +110,7 @@ def saved_values(run_dir: str | Path) -> dict[str, Any]:
 
 
 def with_former_defaults(saved: dict[str, Any]) -> dict[str, Any]:
-    """Saved values with FORMER_DEFAULTS filled in where a saved section lacks the key (the run used the old value)."""
+    """Saved values with FORMER_DEFAULTS filled in where a saved section lacks the key (the value the run used)."""
     return saved | {n: f | saved[n] for n, f in FORMER_DEFAULTS.items() if isinstance(saved.get(n), dict)}
 
 

@@ -18,7 +18,6 @@ from mnse_jax.envs.actuators import (  # noqa: E402
 from mnse_jax.envs.onestep import OneStep  # noqa: E402
 from mnse_jax.envs.pointmass import PointMass, PointMassState  # noqa: E402
 from mnse_jax.envs.registry import (  # noqa: E402
-    DEFAULT_ACTUATOR,
     ENV_NAMES,
     ENVS,
     PHYSICS_ENVS,
@@ -33,7 +32,6 @@ from mnse_jax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, TracedOnce 
 
 __all__ = [
     "ACTUATORS",
-    "DEFAULT_ACTUATOR",
     "ENVS",
     "ENV_NAMES",
     "PHYSICS_ENVS",

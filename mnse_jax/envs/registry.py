@@ -12,9 +12,8 @@ from __future__ import annotations
 
 import functools
 import numbers
-from collections.abc import Callable, Mapping
+from collections.abc import Callable
 from dataclasses import dataclass
-from types import MappingProxyType
 
 import brax.envs
 import jax
@@ -130,9 +129,6 @@ ENVS: dict[str, EnvSpec] = register(
 METAWORLD_ENVS: tuple[str, ...] = tuple(n for n, s in ENVS.items() if s.extra == "metaworld")
 ENV_NAMES: tuple[str, ...] = tuple(ENVS)
 PHYSICS_ENVS: tuple[str, ...] = tuple(n for n, s in ENVS.items() if s.physics)
-# Read-only views of the entries, kept under their old names.
-DEFAULT_ACTUATOR: Mapping[str, str] = MappingProxyType({n: s.actuator for n, s in ENVS.items()})
-DEFAULT_FRESH_RESET: Mapping[str, bool] = MappingProxyType({n: s.fresh_reset for n, s in ENVS.items()})
 
 
 def get(name: str) -> EnvSpec:

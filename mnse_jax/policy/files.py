@@ -161,8 +161,9 @@ def write_export(run_dir: Path, trainer: Any, state: Any) -> Path:
 def sizes(config: TrainConfig) -> tuple[int, int]:
     """(obs_size, act_size) of the config's env (traced, not run)."""
     from mnse_jax.envs import make, spec
+    from mnse_jax.training.base import env_kwargs
 
-    return spec(make(config.env, actuator=config.actuator, eap=config.eap, backend=config.backend, worlds=1))
+    return spec(make(config.env, **env_kwargs(config, 1)))
 
 
 # --------------------------------------------------------------------------------------------- policy-file checks

@@ -27,13 +27,7 @@ from mnse_jax.runner import distributed, diverged, rundir, watchdog
 from mnse_jax.runner.checkpoint import Checkpointer, CheckpointMismatch
 from mnse_jax.runner.failures import quiet_writes, run_errors, start_errors
 from mnse_jax.runner.hard_exit import whole_writes
-from mnse_jax.runner.host_io import (  # noqa: F401 (CURVE_FILE, METRICS_FILE: names of this module)
-    CURVE_FILE,
-    METRICS_FILE,
-    NoWriter,
-    host_values,
-    plot_curve,
-)
+from mnse_jax.runner.host_io import METRICS_FILE, NoWriter, host_values, plot_curve
 from mnse_jax.runner.interrupt import GracefulInterrupt
 from mnse_jax.runner.memory import check_fits
 from mnse_jax.runner.metrics import drop_records_after
@@ -73,9 +67,6 @@ def plot_map_of_run(run_dir: Path) -> None:
 def default_run_dir(config: TrainConfig) -> Path:
     stamp = time.strftime("%Y%m%d-%H%M%S")
     return Path("runs") / f"{config.env}-{config.algo}-eap{config.eap:g}-{stamp}"
-
-
-load_config = load_saved_config  # a run directory's config.yaml (an earlier flat one translated)
 
 
 def enable_compile_cache(path: str | None) -> bool:
@@ -149,7 +140,7 @@ def _run(
     enable_compile_cache(config.compile_cache)  # also on resume: the command line's value, as resumed_config keeps
     resume_dir = Path(config.resume) if config.resume else None
     if resume_dir is not None:  # every check that reads the directory comes before anything writes it
-        config = resumed_config(load_config(resume_dir), config, resume_dir)
+        config = resumed_config(load_saved_config(resume_dir), config, resume_dir)
         check_same_run(config, resume_dir)
         rundir.check_metrics(resume_dir)
         run_dir = resume_dir
