@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from mnse_jax.config import SECTIONS, ConfigError
+from mnse_jax.config import SECTIONS, ConfigError, TrainConfig
 from mnse_jax.config.cli import help_text, parse_args
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -125,3 +125,41 @@ def test_help_says_what_each_preset_sets(preset):
     typed = parse_args(["preset=fast", *text.split()])
     assert typed.replace(preset=preset) == TrainConfig.from_preset(preset)
     assert f"  {preset}:" in help_text()
+
+
+def test_allowed_values_are_read_from_their_declarations():
+    """`validate.choices` takes each list from where it is declared, and validation, its error and `--help` all
+    show exactly that list (a value added to a declaration appears in all three)."""
+    from mnse_jax.agents.registry import ALGO_NAMES
+    from mnse_jax.config.presets import PRESETS
+    from mnse_jax.config.validate import choices
+    from mnse_jax.core.networks import ACTIVATIONS
+    from mnse_jax.envs.actuators import ACTUATORS
+    from mnse_jax.envs.ctrl_cost import CTRL_COST_ON
+    from mnse_jax.envs.registry import BACKENDS, ENV_NAMES
+
+    declared = choices()
+    assert declared["backend"] is BACKENDS and declared["env"] is ENV_NAMES and declared["ctrl_cost_on"] is CTRL_COST_ON
+    assert declared["actuator"] == ("default", *ACTUATORS) and declared["activation"] == tuple(ACTIVATIONS)
+    assert declared["algo"] is ALGO_NAMES and declared["preset"] == tuple(PRESETS)
+    text = " ".join(help_text().split())
+    for key, options in declared.items():
+        assert f": {', '.join(options)} [string]" in text, key
+        with pytest.raises(ConfigError, match=rf"^{key}='nope' is not allowed; allowed: {', '.join(options)}$"):
+            TrainConfig(**{key: "nope"})
+
+
+def test_config_lists_no_env_network_or_actuator_values_by_hand():
+    """The configuration's modules spell no backend, activation, actuator kind or control-cost place: they read
+    the declarations (presets set values, which is not a list of what is allowed)."""
+    import re
+    from pathlib import Path
+
+    config_dir = Path(__file__).resolve().parents[1] / "mnse_jax" / "config"
+    words = r"\b(saturation|deadzone|generalized|positional|silu|elu)\b|\"y\", \"u\"|relu, tanh"
+    found = {
+        p.name: m.group(0)
+        for p in sorted(config_dir.glob("*.py"))
+        if p.name != "presets.py" and (m := re.search(words, p.read_text()))
+    }
+    assert found == {}

@@ -29,6 +29,13 @@ def allowed(name: str, value: Any, options: tuple[str, ...]) -> None:
         raise ConfigError(f"{name}={value!r} is not allowed{hint}; allowed: {', '.join(options)}")
 
 
+def nonlinear_actuators() -> str:
+    """The actuator kinds with a nonlinearity, as an error's `allowed:` names them (joined by "or")."""
+    from mnse_jax.envs.actuators import ACTUATORS  # late import: envs imports brax
+
+    return " or ".join(kind for kind in ACTUATORS if kind != "none")
+
+
 def positive(name: str, value: float, *, zero_ok: bool = False) -> None:
     """ConfigError unless `value` > 0 (>= 0 with `zero_ok`)."""
     if value < 0 or (value == 0 and not zero_ok):

@@ -22,7 +22,7 @@ from mnse_jax.config.checks import ConfigError
 from mnse_jax.config.files import RESUMABLE, load_saved_config, python_value, schema
 from mnse_jax.config.presets import PRESETS
 from mnse_jax.config.train_config import TOP_FIELDS, TrainConfig, field_of
-from mnse_jax.config.validate import BACKENDS, unused_section_error
+from mnse_jax.config.validate import choices, unused_section_error
 
 
 def _type_name(tp: Any) -> str:
@@ -40,21 +40,13 @@ def _type_name(tp: Any) -> str:
     return names.get(text, text)
 
 
-def _choices(key: str) -> tuple[str, ...]:
-    """The allowed values that ``--help`` appends to a key's text, read from the registries so that a new env or
-    algorithm shows up there without editing the help."""
-    if key == "env":
-        from mnse_jax.envs.registry import ENV_NAMES  # late import: envs imports brax
-
-        return ENV_NAMES
-    return {"backend": BACKENDS, "algo": algorithms.ALGO_NAMES}.get(key, ())
-
-
-def _field_lines(key: str, f: dataclasses.Field) -> list[str]:
+def _field_lines(key: str, f: dataclasses.Field, allowed: dict[str, tuple[str, ...]]) -> list[str]:
+    """A key's `--help` entry: its default, its text, the values `allowed` lists for it (`validate.choices`), its
+    type."""
     default = f.default if f.default is not dataclasses.MISSING else f.default_factory()  # type: ignore[misc]
     shown = "null" if default is None else (list(default) if isinstance(default, tuple) else default)
     head = f"  {key}={shown}"
-    names = _choices(key)
+    names = allowed.get(key, ())
     choices = f": {', '.join(names)}" if names else ""
     wrapped = textwrap.wrap(f"{f.metadata['help']}{choices} [{_type_name(f.type)}]", 70, break_on_hyphens=False)
     if len(head) >= 33:  # a long default gets its own line instead of running into the text
@@ -100,13 +92,14 @@ def help_text() -> str:
         "",
         "keys:",
     ]
+    allowed = choices()
     for name, f in TOP_FIELDS.items():
-        lines.extend(_field_lines(name, f))
+        lines.extend(_field_lines(name, f, allowed))
     for name, cls in SECTIONS.items():
         users = [a.name for a in algorithms.ALGORITHMS.values() if name in a.sections]
         lines += ["", f"{name} section: {(cls.__doc__ or '').strip()} [read by: {', '.join(users)}]"]
         for fname, f in section_fields(name).items():
-            lines.extend(_field_lines(f"{name}.{fname}", f))
+            lines.extend(_field_lines(f"{name}.{fname}", f, allowed))
     lines += ["", "A key of a section that the chosen algorithm does not read is an error."]
     return "\n".join(lines)
 

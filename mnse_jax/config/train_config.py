@@ -43,7 +43,7 @@ class TrainConfig:
 
     # --- environment
     env: str = _f("pointmass", "environment (the Meta-World tasks need the metaworld extra)")
-    actuator: str = _f("default", "actuator nonlinearity: default (paper table 2), none, saturation, deadzone")
+    actuator: str = _f("default", "actuator nonlinearity (default: the env's, paper table 2)")
     eap: float = _f(1.0, "effective action proportion of the actuator, in (0, 1]; 1 = no nonlinearity")
     eaps: tuple[float, ...] | None = _f(
         None,
@@ -55,11 +55,11 @@ class TrainConfig:
     episode_length: int | None = _f(None, "time limit in env steps (a truncation); null = the env's (1000 or 500)")
     solver_iterations: int | None = _f(None, "MuJoCo solver iterations; null keeps Brax's per-env setting")
     ls_iterations: int | None = _f(None, "MuJoCo line-search iterations; null keeps Brax's per-env setting")
-    ctrl_cost_on: str = _f("y", "where the control cost is charged: y (actuator output) or u (the action before it)")
+    ctrl_cost_on: str = _f("y", "where the control cost is charged (y: the actuator output, u: the action before it)")
     oracle_map: bool = _f(False, "a fixed map of the action range onto the actuator's effective one (a ceiling)")
     # --- run
     algo: str = _f("mnse", "algorithm")
-    preset: str = _f("fast", "hyper-parameter preset applied before the other keys: " + ", ".join(PRESETS))
+    preset: str = _f("fast", "hyper-parameter preset applied before the other keys")
     seed: int = _f(0, "random seed of the first run; run i of `seeds` uses seed + i")
     seeds: int = _f(1, "independent seeds trained together in one program (vmapped)")
     num_envs: int = _f(128, "environments stepped in parallel per seed")
@@ -71,7 +71,7 @@ class TrainConfig:
     eval_episodes: int = _f(16, "episodes per evaluation, run in parallel")
     checkpoint_every: int = _f(100_000, "environment steps between checkpoints (also at the end and on Ctrl-C)")
     progress: bool = _f(True, "show a progress bar with env steps/s and ETA")
-    logger: str = _f("jsonl", "jsonl (metrics.jsonl only) or tensorboard (also event files in RUN_DIR/tensorboard)")
+    logger: str = _f("jsonl", "metrics output (jsonl: metrics.jsonl; tensorboard: also events in RUN_DIR/tensorboard)")
     compile_cache: str | None = _f(
         "~/.cache/mnse_jax/xla",
         "persistent XLA compilation cache directory (a repeated configuration skips XLA compilation); null = off",
@@ -84,7 +84,9 @@ class TrainConfig:
     devices: int | None = _f(
         None, "devices the runs are sharded over: the first N local ones per process; null = all (docs/sharding.md)"
     )
-    distributed: str = _f("off", "auto: join the cluster the environment describes (jax.distributed); off: one process")
+    distributed: str = _f(
+        "off", "processes (auto: join the cluster the environment describes, jax.distributed; off: one)"
+    )
     connect_timeout_s: float = _f(300.0, "seconds distributed=auto waits for every process to join (then exit 2)")
     stall_timeout_s: float | None = _f(1800.0, "seconds a chunk or evaluation may take (watchdog, exit 5); null = off")
     # --- learning (shared by the algorithms)
@@ -98,7 +100,7 @@ class TrainConfig:
     actor_lr: float = _f(3e-4, "actor learning rate (Adam)")
     critic_lr: float = _f(3e-4, "critic learning rate (Adam)")
     hidden: tuple[int, ...] = _f((256, 256), "hidden layer widths of actor and critics")
-    activation: str = _f("relu", "hidden activation: relu, tanh, silu, elu")
+    activation: str = _f("relu", "hidden activation")
     critic_layer_norm: bool = _f(False, "LayerNorm before each hidden activation of the critics (SAC family, TD3)")
     normalize_obs: bool = _f(True, "normalize observations with running mean and variance")
     reward_scale: float = _f(1.0, "multiplier on rewards in the critic target")

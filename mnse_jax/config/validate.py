@@ -12,15 +12,44 @@ from typing import Any
 
 from mnse_jax.agents import registry as algorithms
 from mnse_jax.agents.registry import ALGO_NAMES, SECTIONS, section_fields
-from mnse_jax.config.checks import ConfigError, allowed, check_bounds, check_numbers, positive, widths
+from mnse_jax.config.checks import (
+    ConfigError,
+    allowed,
+    check_bounds,
+    check_numbers,
+    nonlinear_actuators,
+    positive,
+    widths,
+)
 from mnse_jax.config.presets import PRESETS, preset_algos
 
 MAX_STEPS = 2**31 - 2**20  # env_steps and updates are int32 counters of the compiled program
 SEED_MAX = 2**32 - 1  # jax.random.PRNGKey keeps 32 bits of a seed (without x64): a larger one aliases a smaller
-BACKENDS = ("mjx", "generalized", "positional", "spring")
-ACTIVATIONS = ("relu", "tanh", "silu", "elu")
 LOGGERS = ("jsonl", "tensorboard")
+DISTRIBUTED = ("auto", "off")
 NAME_MAX = 255  # bytes of one file or folder name (Linux, macOS)
+
+
+def choices() -> dict[str, tuple[str, ...]]:
+    """Each top-level key with a fixed set of values -> those values, read from where each is declared (the env and
+    algorithm registries, the actuators, the control cost, the networks): validation, its errors and `--help` read
+    this, so a new env, backend, actuator kind or activation needs no edit here."""
+    from mnse_jax.core.networks import ACTIVATIONS  # late imports: envs imports brax, core.networks jax
+    from mnse_jax.envs.actuators import ACTUATORS
+    from mnse_jax.envs.ctrl_cost import CTRL_COST_ON
+    from mnse_jax.envs.registry import BACKENDS, ENV_NAMES
+
+    return {
+        "env": ENV_NAMES,
+        "actuator": ("default", *ACTUATORS),
+        "algo": ALGO_NAMES,
+        "backend": BACKENDS,
+        "activation": tuple(ACTIVATIONS),
+        "logger": LOGGERS,
+        "ctrl_cost_on": CTRL_COST_ON,
+        "preset": tuple(PRESETS),
+        "distributed": DISTRIBUTED,
+    }
 
 
 def unused_section_error(key: str, algo: str) -> ConfigError:
@@ -90,7 +119,7 @@ def validate(c: Any, bounds: dict[str, tuple[Any, str]] | None = None) -> None:
     env's time limit. `bounds` is the table of upper bounds (`train_config.UPPER_BOUNDS`): the keys' own first, the
     derived quantities' (``total_env_steps``, ...) once every key is known to be valid."""
     bounds = bounds or {}
-    from mnse_jax.envs import ACTUATORS, ENV_NAMES, resolve_actuator  # late import: envs imports brax
+    from mnse_jax.envs import resolve_actuator  # late import: envs imports brax
 
     if isinstance(c.total_steps, int) and c.total_steps > MAX_STEPS:
         raise ConfigError(f"total_steps={c.total_steps} is out of range; allowed: <= {MAX_STEPS} per seed")
@@ -101,17 +130,10 @@ def validate(c: Any, bounds: dict[str, tuple[Any, str]] | None = None) -> None:
         raise ConfigError(
             f"seed={c.seed} with seeds={c.seeds} is out of range; allowed: seed + seeds - 1 <= {SEED_MAX}"
         )
-    allowed("env", c.env, ENV_NAMES)
-    allowed("actuator", c.actuator, ("default", *ACTUATORS))
-    allowed("algo", c.algo, ALGO_NAMES)
-    allowed("backend", c.backend, BACKENDS)
-    allowed("activation", c.activation, ACTIVATIONS)
-    allowed("logger", c.logger, LOGGERS)
-    allowed("ctrl_cost_on", c.ctrl_cost_on, ("y", "u"))
+    for key, options in choices().items():
+        allowed(key, getattr(c, key), options)
     if c.oracle_map and resolve_actuator(c.env, c.actuator) == "none":
-        raise ConfigError("oracle_map=True needs an actuator nonlinearity; allowed: actuator=saturation or deadzone")
-    allowed("preset", c.preset, tuple(PRESETS))
-    allowed("distributed", c.distributed, ("auto", "off"))
+        raise ConfigError(f"oracle_map=True needs an actuator nonlinearity; allowed: actuator={nonlinear_actuators()}")
     _check_timeouts(c)
     if c.devices is not None and (isinstance(c.devices, bool) or not isinstance(c.devices, int) or c.devices < 1):
         raise ConfigError(f"devices={c.devices!r} is invalid; allowed: null (all local devices) or an integer >= 1")

@@ -5,7 +5,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from mnse_jax.config.checks import ConfigError, Section, allowed, field_help
+from mnse_jax.config.checks import ConfigError, Section, allowed, field_help, nonlinear_actuators
 
 TARGET_ENTROPY_SHIFTS = ("none", "actuator")
 
@@ -35,7 +35,7 @@ class SACConfig(Section):
 
         key = f"{self.key('target_entropy_shift')}={self.target_entropy_shift!r}"
         if resolve_actuator(config.env, config.actuator) == "none":
-            raise ConfigError(f"{key} needs an actuator nonlinearity; allowed: actuator=saturation or deadzone")
+            raise ConfigError(f"{key} needs an actuator nonlinearity; allowed: actuator={nonlinear_actuators()}")
         if config.eaps is not None:
             raise ConfigError(f"{key} does not fit an eaps sweep (the shift depends on eap); allowed: eaps=null")
 
