@@ -188,3 +188,74 @@ def test_importing_the_package_starts_no_jax_backend():
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=PACKAGE.parent)
     assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+# The folders from the bottom up: a module may import its own folder and the folders below it. "top" is the
+# package's own modules (`mnse_jax/__init__.py`, the `train` and `play` commands).
+LAYERS = ("core", "host", "envs", "config", "agents", "training", "policy", "runner", "analysis", "top")
+# (importer, imported): the upward imports there are, each with its reason; an importer without a dot is a folder.
+UPWARD = {
+    ("config", "mnse_jax.agents.registry"): "TrainConfig has one field per registered section: the "
+    "algorithm registry (sections only, no agent code) is the configuration's list of algorithms",
+    ("mnse_jax.runner.host_io", "mnse_jax.analysis.plotting"): "a finished run draws its learning curve (a late "
+    "import: matplotlib is optional)",
+    ("mnse_jax.runner.loop", "mnse_jax.analysis.map_plot"): "a finished MNSE run draws its action map (a late "
+    "import: matplotlib is optional)",
+}
+
+
+def folder(module: str) -> str:
+    """The layer of `module`: its folder under mnse_jax/, or "top" for the package's own modules."""
+    parts = module.split(".")
+    return parts[1] if len(parts) > 1 and (PACKAGE / parts[1]).is_dir() else "top"
+
+
+def upward_imports(graph: dict[str, set[str]]) -> set[tuple[str, str]]:
+    """Every import (importer, imported) of `graph` into a folder above the importer's (`LAYERS`)."""
+    return {(a, b) for a, bs in graph.items() for b in bs if LAYERS.index(folder(b)) > LAYERS.index(folder(a))}
+
+
+def excused(edge: tuple[str, str]) -> tuple[str, str] | None:
+    """The entry of UPWARD that allows `edge` (its importer a module, or a folder for all of its modules), or None."""
+    importer, imported = edge
+    return next((k for k in UPWARD if k[0] in (importer, folder(importer)) and k[1] == imported), None)
+
+
+def test_every_folder_has_a_layer():
+    folders = {folder(m) for m in MODULES}
+    assert folders == set(LAYERS), folders ^ set(LAYERS)
+
+
+def test_the_layer_check_sees_an_upward_import():
+    graph = {"mnse_jax.core.types": {"mnse_jax.training.base"}, "mnse_jax.training.base": {"mnse_jax.core.types"}}
+    assert upward_imports(graph) == {("mnse_jax.core.types", "mnse_jax.training.base")}
+    assert excused(("mnse_jax.config.cli", "mnse_jax.agents.registry")) is not None
+    assert excused(("mnse_jax.config.cli", "mnse_jax.agents.mnse.config")) is None
+
+
+def test_no_module_imports_a_folder_above_its_own():
+    """Counting function-level and `TYPE_CHECKING` imports: every import goes to the importer's folder or one below,
+    except the few in UPWARD (each of which is still there: a fixed one leaves the list)."""
+    edges = upward_imports(import_graph(function_level=True))
+    assert sorted(e for e in edges if excused(e) is None) == []
+    assert {excused(e) for e in edges} == set(UPWARD)
+
+
+def test_training_imports_nothing_from_runner():
+    """The compiled programs (`training/`) know nothing of the host side of a run (`runner/`)."""
+    graph = import_graph(function_level=True)
+    found = sorted((a, b) for a, bs in graph.items() for b in bs if folder(a) == "training" and folder(b) == "runner")
+    assert found == []
+
+
+def test_config_names_no_agent_module_but_the_registry():
+    """The configuration reaches the algorithms only through their registry: no config/ module imports an agent's
+    module (its agent, losses or section) by name."""
+    graph = import_graph(function_level=True)
+    found = sorted(
+        (a, b)
+        for a, bs in graph.items()
+        for b in bs
+        if folder(a) == "config" and folder(b) == "agents" and b != "mnse_jax.agents.registry"
+    )
+    assert found == []

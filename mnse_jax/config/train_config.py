@@ -84,9 +84,7 @@ class TrainConfig:
     devices: int | None = _f(
         None, "devices the runs are sharded over: the first N local ones per process; null = all (docs/sharding.md)"
     )
-    distributed: str = _f(
-        "off", "processes (auto: join the cluster the environment describes, jax.distributed; off: one)"
-    )
+    distributed: str = _f("off", "off (one process) or auto (join the cluster the environment describes)")
     connect_timeout_s: float = _f(300.0, "seconds distributed=auto waits for every process to join (then exit 2)")
     stall_timeout_s: float | None = _f(1800.0, "seconds a chunk or evaluation may take (watchdog, exit 5); null = off")
     # --- learning (shared by the algorithms)
