@@ -120,7 +120,7 @@ class TrainConfig:
 
     def replace(self, **changes: Any) -> TrainConfig:
         """A copy with `changes` (top-level keys, sections as dicts or dataclasses, dotted keys), validated; the
-        env's own time limit follows a new `env` (`episode_length` unless set away from the old env's)."""
+        env's own time limit follows a new `env` (`episode_length` unless set away from the replaced env's)."""
         return build(apply_overrides(follow_env(as_dict(self), changes), changes))
 
     @property

@@ -103,7 +103,7 @@ def _check_paths(c: Any) -> None:
 
 def follow_env(values: dict[str, Any], changes: dict[str, Any]) -> dict[str, Any]:
     """``values`` (a config as a dict) with ``episode_length`` reset to None (the env's) where ``changes`` picks
-    another env and leaves ``episode_length`` alone, if it was the old env's own time limit."""
+    another env and leaves ``episode_length`` alone, if it was the replaced env's own time limit."""
     from mnse_jax.envs import registry
 
     env = changes.get("env")
