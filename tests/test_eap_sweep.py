@@ -29,6 +29,8 @@ def test_eaps_config_grid_labels_and_validation():
     assert config.run_seeds == (3, 4, 3, 4)  # EAP-major, like the bonus sweep
     assert config.run_sweep_values == (1.0, 1.0, 0.2, 0.2)
     assert config.run_labels == {"run_seed": [3, 4, 3, 4], "run_eap": [1.0, 1.0, 0.2, 0.2]}
+    assert config.run_eaps == (1.0, 1.0, 0.2, 0.2)
+    assert TrainConfig(algo="sac", eap=0.4, seeds=3).run_eaps == (0.4, 0.4, 0.4)
     assert TrainConfig(algo="sac", eap=0.4).run_labels == {"run_seed": 0, "run_eap": 0.4}
     bonus = TrainConfig.from_preset("fast", algo="noveld", **{"noveld.coefs": (0.1, 0.2)})
     assert bonus.run_labels == {"run_seed": [0, 0], "run_eap": [1.0, 1.0], "run_bonus_coef": [0.1, 0.2]}
@@ -131,3 +133,13 @@ def test_no_module_but_the_accessors_uses_the_state_key():
     package = Path(__file__).resolve().parents[1] / "mnse_jax"
     uses = {str(p.relative_to(package)): key_uses(p.read_text(), "eap") for p in sorted(package.rglob("*.py"))}
     assert {name: lines for name, lines in uses.items() if lines and name != "envs/eap_state.py"} == {}
+
+
+@pytest.mark.parametrize("bad", [True, 0, 1.5, float("nan"), "0.4"])
+def test_an_eap_outside_0_1_or_not_a_number_is_one_line_in_the_config_and_in_make(bad):
+    """The config refuses it with one line before anything is built (a bool and a string too), and `make` (the
+    library's boundary) by the same rule (`envs.registry.is_eap`)."""
+    with pytest.raises(ConfigError, match=r"^eap=.* is (out of range|not a finite)"):
+        TrainConfig(algo="sac", eap=bad)
+    with pytest.raises(ValueError, match=r"^eap=.* is not allowed; allowed: a Python number in \(0, 1\]$"):
+        make("pointmass", eap=bad)

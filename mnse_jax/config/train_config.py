@@ -47,9 +47,8 @@ class TrainConfig:
     eap: float = _f(1.0, "effective action proportion of the actuator, in (0, 1]; 1 = no nonlinearity")
     eaps: tuple[float, ...] | None = _f(
         None,
-        "sweep: one run per (EAP, seed) pair, all vmapped in one program, EAP-major (run i: eaps[i // seeds], "
-        "seed + i % seeds); the EAP is then a traced value of the env state; null = eap for every seed. One sweep "
-        "key at a time (not with noveld.coefs / minred.coefs)",
+        "sweep: one run per (EAP, seed) pair in one program, EAP-major (run i: eaps[i // seeds], seed + i % seeds), "
+        "the EAP a traced value of the env state; null = eap for every seed. Not with noveld.coefs / minred.coefs",
     )
     backend: str = _f("mjx", "Brax physics backend for the MuJoCo environments")
     episode_length: int | None = _f(None, "time limit in env steps (a truncation); null = the env's (1000 or 500)")
@@ -119,13 +118,12 @@ class TrainConfig:
         return build(apply_overrides(values, overrides))
 
     def replace(self, **changes: Any) -> TrainConfig:
-        """A copy with `changes` (top-level keys, sections as dicts or dataclasses, dotted keys), validated; the
-        env's own time limit follows a new `env` (`episode_length` unless set away from the replaced env's)."""
+        """A validated copy with `changes` (as `from_preset` takes them); a new `env` brings its time limit."""
         return build(apply_overrides(follow_env(as_dict(self), changes), changes))
 
     @property
     def _sweep(self) -> tuple[str, tuple[float, ...]] | None:
-        if self.eaps is not None:  # the trainer's own sweep: leaf "eap" is the env states' info["eap"]
+        if self.eaps is not None:  # the trainer's own sweep: leaf "eap" is the env states' EAP
             return "eap", tuple(float(v) for v in self.eaps)
         for key, leaf in algorithms.get(self.algo).sweeps.items():
             section, _, name = key.partition(".")
@@ -161,14 +159,16 @@ class TrainConfig:
         return None if values is None else tuple(v for v in values for _ in range(self.seeds))
 
     @property
+    def run_eaps(self) -> tuple[float, ...]:
+        """The EAP of each run (value-major in an `eaps` sweep, `eap` for every run otherwise)."""
+        return (self.eap,) * self.num_runs if self.eaps is None else tuple(self.run_sweep_values or ())
+
+    @property
     def run_labels(self) -> dict[str, Any]:
         """What tells the runs apart, for every metrics row: `run_seed`, `run_eap` and, in a sweep of an agent leaf,
         `run_<leaf>` (e.g. `run_bonus_coef`); a number for one run, a list (one entry per run) for several."""
         values = self.run_sweep_values
-        labels: dict[str, Any] = {
-            "run_seed": list(self.run_seeds),
-            "run_eap": list(values) if self.sweep_leaf == "eap" else [self.eap] * self.num_runs,
-        }
+        labels: dict[str, Any] = {"run_seed": list(self.run_seeds), "run_eap": list(self.run_eaps)}
         if values is not None and self.sweep_leaf != "eap":
             labels[f"run_{self.sweep_leaf}"] = list(values)
         return {k: v[0] if self.num_runs == 1 else v for k, v in labels.items()}

@@ -63,7 +63,9 @@ def unused_section_error(key: str, algo: str) -> ConfigError:
 
 def _check_eaps(c: Any) -> None:
     """`eaps`: a non-empty list of values in (0, 1], and the only sweep key that is set."""
-    if not c.eaps or any(isinstance(v, bool) or not 0.0 < float(v) <= 1.0 for v in c.eaps):
+    from mnse_jax.envs.registry import is_eap  # late import: envs imports brax
+
+    if not c.eaps or not all(is_eap(v) for v in c.eaps):
         raise ConfigError(f"eaps={list(c.eaps)!r} is invalid; allowed: a non-empty list of numbers in (0, 1]")
     for key in algorithms.get(c.algo).sweeps:
         section, _, name = key.partition(".")
@@ -119,7 +121,7 @@ def validate(c: Any, bounds: dict[str, tuple[Any, str]] | None = None) -> None:
     env's time limit. `bounds` is the table of upper bounds (`train_config.UPPER_BOUNDS`): the keys' own first, the
     derived quantities' (``total_env_steps``, ...) once every key is known to be valid."""
     bounds = bounds or {}
-    from mnse_jax.envs import resolve_actuator  # late import: envs imports brax
+    from mnse_jax.envs import registry, resolve_actuator  # late import: envs imports brax
 
     if isinstance(c.total_steps, int) and c.total_steps > MAX_STEPS:
         raise ConfigError(f"total_steps={c.total_steps} is out of range; allowed: <= {MAX_STEPS} per seed")
@@ -137,12 +139,10 @@ def validate(c: Any, bounds: dict[str, tuple[Any, str]] | None = None) -> None:
     _check_timeouts(c)
     if c.devices is not None and (isinstance(c.devices, bool) or not isinstance(c.devices, int) or c.devices < 1):
         raise ConfigError(f"devices={c.devices!r} is invalid; allowed: null (all local devices) or an integer >= 1")
-    if not 0.0 < c.eap <= 1.0:
+    if not registry.is_eap(c.eap):
         raise ConfigError(f"eap={c.eap!r} is out of range; allowed: 0 < eap <= 1")
     if c.eaps is not None:
         _check_eaps(c)
-    from mnse_jax.envs import registry
-
     if c.episode_length is None:  # the env's own time limit, written into the config (and config.yaml)
         object.__setattr__(c, "episode_length", registry.get(c.env).episode_length)
     if c.env in registry.METAWORLD_ENVS:

@@ -19,13 +19,25 @@ import brax.envs
 import jax
 from brax.envs.base import Env
 
-from mnse_jax.envs.actuators import ACTUATORS, ActuatorWrapper, OracleMapWrapper, check_eap
+from mnse_jax.envs.actuators import ACTUATORS, ActuatorWrapper, OracleMapWrapper
 from mnse_jax.envs.ctrl_cost import check_ctrl_cost_on, place_ctrl_cost
 from mnse_jax.envs.onestep import OneStep
 from mnse_jax.envs.pointmass import PointMass
 from mnse_jax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, TracedOnce
 
 BACKENDS: tuple[str, ...] = ("mjx", "generalized", "positional", "spring")
+
+
+def is_eap(value: object) -> bool:
+    """Whether ``value`` is an EAP: a Python (or NumPy) number in (0, 1] (``u / eap`` spans [-1/eap, 1/eap])."""
+    return not isinstance(value, bool) and isinstance(value, numbers.Real) and 0.0 < float(value) <= 1.0
+
+
+def check_eap_value(name: str, value: object) -> None:
+    """A one-line ``ValueError`` unless ``is_eap(value)``: the EAP that ``make`` builds an actuator with (a
+    compile-time constant, or the reset value of one carried in the state)."""
+    if not is_eap(value):
+        raise ValueError(f"{name}={value!r} is not allowed; allowed: a Python number in (0, 1]")
 
 
 def _check_positive_int(name: str, value: object, allow_none: bool) -> None:
@@ -62,7 +74,7 @@ class EnvSpec:
         if self.actuator not in ACTUATORS:
             raise ValueError(f"{self.name}: actuator={self.actuator!r} is not one of {ACTUATORS}")
         if self.paper_eap is not None:
-            check_eap(self.paper_eap)
+            check_eap_value(f"{self.name}: paper_eap", self.paper_eap)
         if self.solver is not None and (len(self.solver) != 2 or min(self.solver) < 1):
             raise ValueError(f"{self.name}: solver={self.solver!r} must be None or two ints >= 1")
         _check_positive_int("episode_length", self.episode_length, allow_none=False)
@@ -182,10 +194,8 @@ def make(
     """
     entry = get(name)
     actuator = resolve_actuator(name, actuator)
-    check_eap(eap)
+    check_eap_value("eap", eap)
     check_ctrl_cost_on(ctrl_cost_on)
-    if isinstance(eap, bool) or not isinstance(eap, numbers.Real):
-        raise ValueError(f"eap={eap!r} must be a Python number in (0, 1]")
     _check_positive_int("episode_length", episode_length, allow_none=True)
     _check_positive_int("worlds", worlds, allow_none=True)
     if episode_length is None:

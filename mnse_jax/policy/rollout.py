@@ -77,7 +77,7 @@ def rollout(policy: Policy, episodes: int = 1, *, key: jax.Array | None = None, 
     eval_key = jnp.asarray(policy.leaves["eval_key"])
     probe_key, _ = jax.random.split(jax.random.fold_in(eval_key, 7))
     reset_keys = jnp.concatenate([policy.episode_keys(), jax.random.split(probe_key, config.nse_states)])
-    eap = _run_eap(config, policy.run)
+    eap = config.run_eaps[policy.run] if config.eaps is not None else None
     first_n = lambda tree: jax.tree.map(lambda x: x[:episodes], tree)
 
     def run_one(leaves: dict[str, Any], keys: jax.Array, act_key: jax.Array) -> tuple[Any, Any, Any]:
@@ -123,10 +123,3 @@ def _entry_length(env: str) -> int:
     from mnse_jax.envs.registry import get
 
     return get(env).episode_length
-
-
-def _run_eap(config: TrainConfig, run: int) -> float | None:
-    """Run `run`'s EAP in an `eaps` sweep (None outside one)."""
-    if config.eaps is None:
-        return None
-    return float(config.run_labels["run_eap"][run] if config.num_runs > 1 else config.run_labels["run_eap"])
