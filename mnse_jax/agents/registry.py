@@ -22,7 +22,7 @@ from types import MappingProxyType, ModuleType
 from typing import TYPE_CHECKING, Any, Literal
 
 from mnse_jax.agents.minred.config import MinRedConfig
-from mnse_jax.agents.mnse.config import MNSEConfig
+from mnse_jax.agents.mnse.config import ALGORITHM_1, MNSEConfig
 from mnse_jax.agents.noveld.config import NovelDConfig
 from mnse_jax.agents.ppo.config import PPOConfig, unroll_length
 from mnse_jax.agents.sac.config import SACConfig
@@ -54,6 +54,12 @@ class Algorithm:
     schedule (`TrainConfig.steps_per_chunk`) and the memory estimate read it without building the agent."""
     package: str | None = None
     """The package holding its `agent.py`; None: `mnse_jax.agents.<name>` (another one only for a test's toy)."""
+    former_defaults: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    """Section key -> {field: the value a run saved without that field used}: a section key whose default changed.
+
+    A saved `config.yaml` whose section lacks the key ran with that value, so reading it fills the value in
+    (`config.files.FORMER_DEFAULTS`): the new default would silently change what a resumed run computes.
+    """
 
     def __post_init__(self) -> None:
         if (self.trainer == "on_policy") != (self.unroll is not None):
@@ -90,7 +96,7 @@ _REGISTERED: dict[str, Algorithm] = {
     a.name: a
     for a in (
         Algorithm("sac", "off_policy", (SACConfig,)),
-        Algorithm("mnse", "off_policy", (SACConfig, MNSEConfig)),
+        Algorithm("mnse", "off_policy", (SACConfig, MNSEConfig), former_defaults={"mnse": ALGORITHM_1}),
         Algorithm("td3", "off_policy", (TD3Config,)),
         Algorithm("noveld", "off_policy", (SACConfig, NovelDConfig), sweeps={"noveld.coefs": "bonus_coef"}),
         Algorithm("minred", "off_policy", (SACConfig, MinRedConfig), sweeps={"minred.coefs": "bonus_coef"}),

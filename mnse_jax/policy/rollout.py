@@ -16,6 +16,7 @@ import numpy as np
 
 from mnse_jax.config import TrainConfig
 from mnse_jax.envs import Env, make
+from mnse_jax.envs.eap_state import with_eap
 from mnse_jax.policy.network import Policy
 from mnse_jax.training.base import env_kwargs
 
@@ -76,13 +77,13 @@ def rollout(policy: Policy, episodes: int = 1, *, key: jax.Array | None = None, 
     eval_key = jnp.asarray(policy.leaves["eval_key"])
     probe_key, _ = jax.random.split(jax.random.fold_in(eval_key, 7))
     reset_keys = jnp.concatenate([policy.episode_keys(), jax.random.split(probe_key, config.nse_states)])
-    eap = _run_eap(config, policy.run)
+    eap = config.run_eaps[policy.run] if config.eaps is not None else None
     first_n = lambda tree: jax.tree.map(lambda x: x[:episodes], tree)
 
     def run_one(leaves: dict[str, Any], keys: jax.Array, act_key: jax.Array) -> tuple[Any, Any, Any]:
         state = jax.tree.map(lambda x: x[: config.eval_episodes], jax.vmap(env.reset)(keys))
         if eap is not None:  # an EAP sweep: this run's EAP, as evaluation sets it
-            state = state.replace(info={**state.info, "eap": jnp.full_like(state.info["eap"], eap)})
+            state = with_eap(state, eap)
 
         def body(carry: tuple[Any, jax.Array, jax.Array], t: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
             state, alive, total = carry
@@ -122,10 +123,3 @@ def _entry_length(env: str) -> int:
     from mnse_jax.envs.registry import get
 
     return get(env).episode_length
-
-
-def _run_eap(config: TrainConfig, run: int) -> float | None:
-    """Run `run`'s EAP in an `eaps` sweep (None outside one)."""
-    if config.eaps is None:
-        return None
-    return float(config.run_labels["run_eap"][run] if config.num_runs > 1 else config.run_labels["run_eap"])
