@@ -209,13 +209,14 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             )
         )
         print(
-            f"  chunk {r['seconds_per_vector_step']['chunk']:.4f} s / vector step = {r['chunk_over_pieces']:.3f} x its pieces"
+            f"  chunk {r['seconds_per_vector_step']['chunk']:.4f} s / vector step"
+            f" = {r['chunk_over_pieces']:.3f} x its pieces"
         )
         for k, v in r.items():
             if k.endswith("_over_update"):
                 print(f"  {k}: {v:.3f}")
     first = next(iter(results))
-    for entry, r in results.items():
+    for r in results.values():
         r["vector_step_over_first"] = (
             r["seconds_per_vector_step"]["chunk"] / results[first]["seconds_per_vector_step"]["chunk"]
         )

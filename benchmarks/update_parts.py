@@ -1,7 +1,8 @@
 """XLA's cost analysis of each part of one SAC or MNSE update, against the fused update (where MNSE's cost goes).
 
     python -m benchmarks.update_parts --out results/update_parts_cpu            # ant sizes, batch 256, 256x256
-    python -m benchmarks.update_parts --algos sac,mnse+mnse.objective=paper --obs 4 --act 2 --batch 8 --hidden 16 --out /tmp/p
+    python -m benchmarks.update_parts --algos sac,mnse+mnse.objective=paper --obs 4 --act 2 --batch 8 --hidden 16 \
+        --out /tmp/p
 
 Each part of the update is built from the agent's loss functions and compiled on its own, with the sizes and the
 parameters of `agent.init`: SAC's critic, actor and temperature steps, the Polyak target and the entropy measures;
@@ -191,7 +192,8 @@ def report(entry: str, r: dict[str, Any], base_flops: float) -> str:
     f, s = r["fused"], r["sum_of_parts"]
     lines.append(f"  {'sum':12s} {s['flops'] / 1e6:9.1f} {s['bytes_accessed'] / 1e6:8.2f}")
     lines.append(
-        f"  {'fused':12s} {f['flops'] / 1e6:9.1f} {f['bytes_accessed'] / 1e6:8.2f}  fused/sum {f['over_sum_of_parts']:.3f}"
+        f"  {'fused':12s} {f['flops'] / 1e6:9.1f} {f['bytes_accessed'] / 1e6:8.2f}"
+        f"  fused/sum {f['over_sum_of_parts']:.3f}"
     )
     lines.append(f"  fused / first entry's fused: {f['flops'] / base_flops:.3f}")
     lines.append(
@@ -199,7 +201,8 @@ def report(entry: str, r: dict[str, Any], base_flops: float) -> str:
     )
     for layer, d in r["dot_products"].items():
         lines.append(
-            f"  {'':25s} {layer:28s} {d['dots']:5d} {d['flops'] / 1e6:8.1f} {d['repeats']:8d} {d['repeat_flops'] / 1e6:10.2f}"
+            f"  {'':25s} {layer:28s} {d['dots']:5d} {d['flops'] / 1e6:8.1f}"
+            f" {d['repeats']:8d} {d['repeat_flops'] / 1e6:10.2f}"
         )
     lines.append(f"  exact repeats: {r['exact_repeat_flops'] / 1e6:.2f} MFLOP")
     return "\n".join(lines)
