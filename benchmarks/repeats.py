@@ -92,6 +92,7 @@ def dot_products(fn: Callable[..., Any], *args: Any, names: dict[tuple[int, ...]
             if eqn.primitive.name == "dot_general":
                 lhs, rhs = eqn.invars  # the kernel is x @ W's rhs; a weight gradient's output has its shape
                 shapes = [tuple(v.aval.shape) for v in (rhs, *eqn.outvars, lhs)]
+                shapes += [s[::-1] for s in shapes]  # a weight gradient may come out transposed
                 label = next((names[s] for s in shapes if s in names), "other")
                 row, flops = table[label], _dot_flops(eqn)
                 row["dots"] += 1

@@ -63,17 +63,17 @@ def test_update_parts_rejects_other_algos_with_usage_status(tmp_path, algos, cap
 
 
 def test_cpu_profile_summary_spreads_evaluation_and_host_over_their_vector_steps():
-    config = TrainConfig.from_preset("fast", env="pointmass", num_envs=10, seeds=1)
+    config = TrainConfig.from_preset("fast", env="pointmass", num_envs=8, seeds=1)
     times = {"physics": [1.0, 3.0, 2.0], "act": [0.5], "insert": [0.5], "sample": [1.0], "update": [5.0]}
     times |= {"evaluate": [100.0], "host": [2.0], "chunk": [36.0], "update_xnnpack": [2.5]}
     r = cpu_profile.summary(times, config, table_log=100, table_eval=1000)
     step = r["seconds_per_vector_step"]
     assert step["physics"] == 2.0  # the median
-    assert step["evaluate"] == pytest.approx(100.0 / 100)  # one evaluation per 1000 / 10 vector steps
-    assert step["host"] == pytest.approx(2.0 / 10)
+    assert step["evaluate"] == pytest.approx(100.0 / 125)  # one evaluation per 1000 / 8 vector steps
+    assert step["host"] == pytest.approx(2.0 / 12.5)
     assert step["update_only"] == pytest.approx(4.0)
     assert step["chunk"] == pytest.approx(36.0 / cpu_profile.CHUNK_STEPS)
-    assert r["pieces_sum_s"] == pytest.approx(2.0 + 0.5 + 0.5 + 1.0 + 4.0 + 1.0 + 0.2)
+    assert r["pieces_sum_s"] == pytest.approx(2.0 + 0.5 + 0.5 + 1.0 + 4.0 + 0.8 + 0.16)
     assert sum(r["share_of_vector_step"].values()) == pytest.approx(1.0)
     assert r["chunk_over_pieces"] == pytest.approx(9.0 / 8.0)
     assert r["update_xnnpack_over_update"] == pytest.approx(0.5)
