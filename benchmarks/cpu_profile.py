@@ -187,6 +187,9 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         t0 = time.perf_counter()
         built[entry] = pieces(configs[entry], a.variant)[0]
         print(f"{entry}: built and compiled in {time.perf_counter() - t0:.0f} s", flush=True)
+    for calls in built.values():  # the first call of a jitted piece compiles it: not timed
+        for call in calls.values():
+            call()
     times = {e: {name: [] for name in calls} for e, calls in built.items()}
     for _ in range(a.rounds):
         for entry, calls in built.items():
