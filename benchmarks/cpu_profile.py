@@ -36,7 +36,7 @@ from benchmarks.update_cost import parse_entry
 from mnse_jax import TrainConfig
 from mnse_jax.core import buffer as buffer_lib
 from mnse_jax.core.types import Transition
-from mnse_jax.host.provenance import provenance
+from mnse_jax.runner.provenance import provenance
 from mnse_jax.training.base import observation_norm
 from mnse_jax.training.off_policy import make_off_policy_trainer, make_update_agent
 from mnse_jax.training.programs import seed_keys

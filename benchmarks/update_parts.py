@@ -43,7 +43,7 @@ from mnse_jax.agents.sac.config import actuator_log_slope
 from mnse_jax.agents.sac.losses import make_sac_losses
 from mnse_jax.core.networks import ACTIVATIONS
 from mnse_jax.core.update import apply_gradient, gradient_update, polyak
-from mnse_jax.host.provenance import provenance
+from mnse_jax.runner.provenance import provenance
 from mnse_jax.training.off_policy import make_agent
 
 Part = tuple[Callable[..., Any], tuple[Any, ...]]
