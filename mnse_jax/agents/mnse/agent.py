@@ -23,27 +23,25 @@ Each update also logs the policy's entropy measures (`measures`) and how far p_i
 
 from __future__ import annotations
 
+import functools
 from collections.abc import Callable
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
 import optax
 from flax import struct
 
-from mnse_jax.agents.mnse import action_map, inverse_dynamics
+from mnse_jax.agents.mnse import action_map
 from mnse_jax.agents.mnse.forward_model import ForwardModel, model_loss
-from mnse_jax.agents.mnse.inverse_target import LogPinvFn, lag_metrics, make_log_pinv
-from mnse_jax.agents.mnse.losses import (
-    inverse_dynamics_loss,
-    joint_theta_gradient,
-    pathwise_theta_loss,
-    residual_next_state,
-    theta_loss,
-)
+from mnse_jax.agents.mnse.inverse_dynamics import InverseDynamics
+from mnse_jax.agents.mnse.inverse_target import lag_metrics
+from mnse_jax.agents.mnse.losses import inverse_dynamics_loss
 from mnse_jax.agents.mnse.measures import make_measures
+from mnse_jax.agents.mnse.objectives import MNSEParts, ThetaInputs, ThetaObjective, inverse_fit, theta_objective
 from mnse_jax.agents.sac.agent import SACState, make_sac_parts
 from mnse_jax.config import TrainConfig
-from mnse_jax.core.networks import ACTIVATIONS, log_prob, mode
+from mnse_jax.core.networks import ACTIVATIONS, mode
 from mnse_jax.core.types import Agent, Metrics, PyTree, Transition
 from mnse_jax.core.update import apply_gradient, gradient_update
 
@@ -70,108 +68,33 @@ class MNSEModelState(MNSEState):
 
 def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
     """MNSE on top of SAC's parts; the inner action is stored in `extras["e"]` for diagnostics."""
+    cfg, floor = config.mnse, config.mnse.slope_floor
     sac = make_sac_parts(config, obs_size, act_size)
-    floor = config.mnse.slope_floor
-    use_model = config.mnse.theta_estimator == "model"
-    model_net = ForwardModel(obs_size, tuple(config.mnse.inverse_hidden))  # swish: dg/da is continuous
-    model_tx = optax.adam(config.mnse.inverse_lr)
-    inverse_net = inverse_dynamics.InverseDynamics(
-        act_size, config.mnse.inverse_bins, tuple(config.mnse.inverse_hidden), ACTIVATIONS[config.activation]
+    model_net = ForwardModel(obs_size, tuple(cfg.inverse_hidden))  # swish: dg/da is continuous
+    inverse_net = InverseDynamics(act_size, cfg.inverse_bins, tuple(cfg.inverse_hidden), ACTIVATIONS[config.activation])
+    parts = MNSEParts(sac, inverse_net.apply, model_net.apply, cfg, floor)
+    theta_tx, inverse_tx, model_tx = (optax.adam(lr) for lr in (cfg.theta_lr, cfg.inverse_lr, cfg.inverse_lr))
+    steps = Steps(
+        inverse=gradient_update(lambda p, *a: inverse_dynamics_loss(p, inverse_net.apply, *a), inverse_tx),
+        model=gradient_update(lambda p, *a: model_loss(p, model_net.apply, *a), model_tx)
+        if cfg.theta_estimator == "model"
+        else None,
+        theta_tx=theta_tx,
+        objective=theta_objective(cfg),
+        measure=make_measures(config, sac.policy_net.apply, floor),
     )
-    theta_tx = optax.adam(config.mnse.theta_lr)
-    inverse_tx = optax.adam(config.mnse.inverse_lr)
-
-    def inv_loss(params: PyTree, obs: jax.Array, next_obs: jax.Array, e: jax.Array) -> tuple[jax.Array, Metrics]:
-        return inverse_dynamics_loss(params, inverse_net.apply, obs, next_obs, e)
-
-    inverse_step = gradient_update(inv_loss, inverse_tx)
-    model_step = gradient_update(lambda p, *args: model_loss(p, model_net.apply, *args), model_tx)
-
-    def th_loss(
-        theta: jax.Array, a: jax.Array, log_pinv: jax.Array, policy_params: PyTree, obs: jax.Array
-    ) -> tuple[jax.Array, Metrics]:
-        def log_pi_inner(e: jax.Array) -> jax.Array:
-            loc, scale = sac.policy_net.apply(policy_params, obs)
-            return log_prob(loc, scale, jnp.arctanh(jnp.clip(e, -1 + 1e-6, 1 - 1e-6)))
-
-        loss = theta_loss(
-            theta,
-            a,
-            log_pinv,
-            estimator=config.mnse.theta_estimator,
-            baseline=config.mnse.theta_baseline,
-            log_pi_inner_fn=log_pi_inner if config.mnse.theta_estimator == "score" else None,
-            slope_floor=floor,
-        )
-        return loss, {}
-
-    def log_pinv_through_model(
-        e: jax.Array, batch: Transition, inverse: PyTree, model: PyTree, log_pinv: LogPinvFn
-    ) -> Callable[[jax.Array], jax.Array]:
-        """a -> log p_inv(e | s, s'(a)) (B,), s'(a) = s' + g(s, a) - g(s, a_t); p_inv and g held fixed."""
-        inverse, model = jax.lax.stop_gradient((inverse, model))
-
-        def log_pinv_of_action(a: jax.Array) -> jax.Array:
-            s_next = residual_next_state(
-                lambda x: model_net.apply(model, batch.obs, x), a, batch.action, batch.next_obs
-            )
-            return log_pinv(inverse_net.apply(inverse, batch.obs, s_next), e)  # (B,)
-
-        return log_pinv_of_action
-
-    def model_th_loss(
-        theta: jax.Array, e: jax.Array, batch: Transition, inverse: PyTree, model: PyTree, log_pinv: LogPinvFn
-    ) -> tuple[jax.Array, Metrics]:
-        """-mean log p_inv(e | s, s'(f_theta(e))), through the forward model (`log_pinv_through_model`)."""
-        log_pinv_of_action = log_pinv_through_model(e, batch, inverse, model, log_pinv)
-        return pathwise_theta_loss(theta, e, log_pinv_of_action, slope_floor=floor), {}
-
-    def joint_th_step(
-        theta: jax.Array,
-        theta_opt: PyTree,
-        e_policy: jax.Array,
-        batch: Transition,
-        sac_state: SACState,
-        inverse: PyTree,
-        model: PyTree,
-        log_pinv: LogPinvFn,
-    ) -> tuple[jax.Array, PyTree, Metrics]:
-        """Eq. 9 for theta: Q through the map on the policy's sample, w * alpha * gap on the stored inner action."""
-        q_params = jax.lax.stop_gradient(sac_state.q)
-        e_stored = batch.extras["e"]
-
-        def q_of_action(a: jax.Array) -> jax.Array:
-            return jnp.min(sac.q_net.apply(q_params, batch.obs, a), axis=0)  # (B,)
-
-        log_pinv_of_action = log_pinv_through_model(e_stored, batch, inverse, model, log_pinv)
-        alpha = jnp.exp(sac_state.log_alpha)
-        grad, metrics = joint_theta_gradient(
-            theta, e_policy, q_of_action, e_stored, log_pinv_of_action, alpha, floor, config.mnse.gap_weight
-        )
-        return (*apply_gradient(theta_tx, theta, theta_opt, grad), metrics)
-
-    joint = config.mnse.objective == "joint"
-    applied_target = config.mnse.inverse_target == "applied"
-    measure = make_measures(config, sac.policy_net.apply, floor)
-    applied = config.mnse.entropy == "applied"
-    theta_step = joint_th_step if joint else gradient_update(model_th_loss if use_model else th_loss, theta_tx)
 
     def init(key: jax.Array) -> MNSEState:
         sac_key, inverse_key = jax.random.split(key)
-        theta = action_map.init_theta(act_size, config.mnse.mapping_bins)
+        theta = action_map.init_theta(act_size, cfg.mapping_bins)
         obs = jnp.zeros((1, obs_size))
         inverse = inverse_net.init(inverse_key, obs, obs)
-        parts = dict(
-            sac=sac.init(sac_key),
-            theta=theta,
-            theta_opt=theta_tx.init(theta),
-            inverse=inverse,
-            inverse_opt=inverse_tx.init(inverse),
-        )
-        if not use_model:
-            return MNSEState(**parts)
+        state = dict(sac=sac.init(sac_key), theta=theta, theta_opt=theta_tx.init(theta), inverse=inverse)
+        state["inverse_opt"] = inverse_tx.init(inverse)
+        if steps.model is None:
+            return MNSEState(**state)
         model = model_net.init(jax.random.fold_in(inverse_key, 1), obs, jnp.zeros((1, act_size)))
-        return MNSEModelState(**parts, model=model, model_opt=model_tx.init(model))
+        return MNSEModelState(**state, model=model, model_opt=model_tx.init(model))
 
     def act(state: MNSEState, obs: jax.Array, key: jax.Array) -> tuple[jax.Array, dict[str, jax.Array]]:
         e, _ = sac.sample(state.sac.policy, obs, key)  # (B, A) inner action
@@ -185,72 +108,81 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         e = jax.random.uniform(key, (n, act_size), minval=-1.0, maxval=1.0)
         return action_map.forward(state.theta, e, floor), {"e": e}
 
-    def update(state: MNSEState, batch: Transition, key: jax.Array) -> tuple[MNSEState, Metrics]:
-        # 1. Inverse dynamics (Eq. 11) on the stored inner actions (joint) or on the re-inverted ones (paper), or on
-        # the applied actions' bins (inverse_target=applied), converted to e's bins through the current map.
-        e_current = action_map.inverse(state.theta, batch.action, floor)  # (B, A)
-        e = batch.extras["e"] if joint else e_current  # (B, A)
-        inverse, inverse_opt, _, inv_metrics = inverse_step(
-            state.inverse, state.inverse_opt, batch.obs, batch.next_obs, batch.action if applied_target else e
-        )
-        # 2. Action map along the chosen objective and estimator, with the updated p_inv (and forward model).
-        pinv_fn = make_log_pinv(config.mnse.inverse_target, state.theta, floor, config.mnse.inverse_bins)
-        logits = inverse_net.apply(inverse, batch.obs, batch.next_obs)  # (B, A, M)
-        log_pinv = pinv_fn(logits, e)  # (B,)
-        model_parts, model_metrics, theta_metrics = {}, {}, {}
-        if use_model:
-            model, model_opt, _, model_metrics = model_step(
-                state.model, state.model_opt, batch.obs, batch.action, batch.next_obs
-            )
-            model_parts = {"model": model, "model_opt": model_opt}
-        if joint:
-            theta_key, key = jax.random.split(key)
-            e_policy, _ = sac.sample(state.sac.policy, batch.obs, theta_key)  # (B, A), the actor's kind of sample
-            theta, theta_opt, theta_metrics = theta_step(
-                state.theta, state.theta_opt, e_policy, batch, state.sac, inverse, model, pinv_fn
-            )
-        elif use_model:
-            theta, theta_opt, _, _ = theta_step(state.theta, state.theta_opt, e, batch, inverse, model, pinv_fn)
-        else:
-            theta, theta_opt, _, _ = theta_step(
-                state.theta, state.theta_opt, batch.action, log_pinv, state.sac.policy, batch.obs
-            )
-        # 3. SAC on the inner policy through the new, fixed map.
-        frozen = jax.lax.stop_gradient(theta)
-        sac_batch = batch
-        if config.mnse.gap_reward:
-            bonus = jnp.exp(state.sac.log_alpha) * log_pinv
-            sac_batch = batch.replace(reward=batch.reward + jax.lax.stop_gradient(bonus))
-        sac_state, sac_metrics = sac.update(
-            state.sac,
-            sac_batch,
-            key,
-            lambda x: action_map.forward(frozen, x, floor),
-            lambda x: action_map.log_det_jacobian(frozen, x, floor),
-            applied,
-        )
-        log_det = sac_metrics["map_log_det"]  # E log|df/de| at the actor's sample: H(pi) = H(pi_i) + log_det
-        sac_metrics["applied_entropy"] = sac_metrics["entropy"] + (0.0 if applied else log_det)
-        sac_metrics["inner_entropy"] = sac_metrics["entropy"] - (log_det if applied else 0.0)
-        k = action_map.slopes(theta, floor)  # (A, N)
-        gap = jnp.mean(log_pinv)
-        measures = measure(sac_state.policy, batch.obs, theta)
-        metrics = {
-            **sac_metrics,
-            **inv_metrics,
-            **model_metrics,
-            **theta_metrics,
-            **measures,
-            **lag_metrics(pinv_fn, logits, batch.extras["e"], e_current),
-            "mutual_info_bound": measures["bin_entropy"] + gap,
-            "gap_term": gap,
-            "slope_min": jnp.min(k),
-            "slope_max": jnp.max(k),
-        }
-        parts = dict(sac=sac_state, theta=theta, theta_opt=theta_opt, inverse=inverse, inverse_opt=inverse_opt)
-        return state.replace(**parts, **model_parts), metrics
-
+    update = functools.partial(mnse_update, parts, steps)
     return Agent(init=init, act=act, mode=act_mode, random_act=random_act, update=update)
+
+
+class Steps(NamedTuple):
+    """The update's optimizer steps and the configured theta objective."""
+
+    inverse: Callable[..., tuple]  # (params, opt, obs, next_obs, target) -> (params, opt, loss, metrics)
+    model: Callable[..., tuple] | None  # (params, opt, obs, action, next_obs) -> ...; None without the model
+    theta_tx: optax.GradientTransformation
+    objective: ThetaObjective
+    measure: Callable[..., Metrics]  # (policy params, obs, theta) -> entropy measures
+
+
+def mnse_update(
+    parts: MNSEParts, steps: Steps, state: MNSEState, batch: Transition, key: jax.Array
+) -> tuple[MNSEState, Metrics]:
+    """One MNSE update (the module doc's steps 1-3) on one minibatch."""
+    # 1. p_inv (Eq. 11) on its target, then its logits at the batch with the new parameters.
+    fit = inverse_fit(parts.mnse, state.theta, batch, parts.floor)
+    inverse, inverse_opt, _, inv_metrics = steps.inverse(
+        state.inverse, state.inverse_opt, batch.obs, batch.next_obs, fit.fit_on
+    )
+    logits = parts.inverse_apply(inverse, batch.obs, batch.next_obs)  # (B, A, M)
+    log_pinv = fit.pinv_fn(logits, fit.e)  # (B,)
+    new, model_metrics = {"inverse": inverse, "inverse_opt": inverse_opt}, {}
+    if steps.model is not None:
+        new["model"], new["model_opt"], _, model_metrics = steps.model(
+            state.model, state.model_opt, batch.obs, batch.action, batch.next_obs
+        )
+    # 2. theta along the configured objective, with the updated p_inv (and forward model).
+    theta_key, key = jax.random.split(key) if steps.objective.uses_key else (key, key)
+    inputs = ThetaInputs(batch, fit.e, log_pinv, fit.pinv_fn, state.sac, inverse, new.get("model"), theta_key)
+    grad, theta_metrics = steps.objective.grad(parts, state.theta, inputs)
+    theta, new["theta_opt"] = apply_gradient(steps.theta_tx, state.theta, state.theta_opt, grad)
+    # 3. SAC on the inner policy through the new, fixed map.
+    sac_state, sac_metrics = sac_step(parts, state.sac, batch, key, theta, log_pinv)
+    k = action_map.slopes(theta, parts.floor)  # (A, N)
+    gap = jnp.mean(log_pinv)
+    measures = steps.measure(sac_state.policy, batch.obs, theta)
+    metrics = {
+        **sac_metrics,
+        **inv_metrics,
+        **model_metrics,
+        **theta_metrics,
+        **measures,
+        **lag_metrics(fit.pinv_fn, logits, batch.extras["e"], fit.e_current),
+        "mutual_info_bound": measures["bin_entropy"] + gap,
+        "gap_term": gap,
+        "slope_min": jnp.min(k),
+        "slope_max": jnp.max(k),
+    }
+    return state.replace(sac=sac_state, theta=theta, **new), metrics
+
+
+def sac_step(
+    parts: MNSEParts, sac: SACState, batch: Transition, key: jax.Array, theta: jax.Array, log_pinv: jax.Array
+) -> tuple[SACState, Metrics]:
+    """SAC's step through the map `theta` held fixed, with `mnse.entropy`'s bookkeeping and `mnse.gap_reward`."""
+    frozen, floor, applied = jax.lax.stop_gradient(theta), parts.floor, parts.mnse.entropy == "applied"
+    if parts.mnse.gap_reward:
+        bonus = jnp.exp(sac.log_alpha) * log_pinv
+        batch = batch.replace(reward=batch.reward + jax.lax.stop_gradient(bonus))
+    sac_state, metrics = parts.sac.update(
+        sac,
+        batch,
+        key,
+        lambda x: action_map.forward(frozen, x, floor),
+        lambda x: action_map.log_det_jacobian(frozen, x, floor),
+        applied,
+    )
+    log_det = metrics["map_log_det"]  # E log|df/de| at the actor's sample: H(pi) = H(pi_i) + log_det
+    metrics["applied_entropy"] = metrics["entropy"] + (0.0 if applied else log_det)
+    metrics["inner_entropy"] = metrics["entropy"] - (log_det if applied else 0.0)
+    return sac_state, metrics
 
 
 def step_metrics(extras: dict[str, jax.Array], config: TrainConfig, eap: float | jax.Array | None = None) -> Metrics:
