@@ -2,12 +2,16 @@
 
 from __future__ import annotations
 
+import itertools
+
 import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
 
 from mnse_jax.envs import ACTUATORS, apply_actuator, deadzone, redundant_mask, saturation
+from mnse_jax.envs.actuators import KINDS as ACTUATOR_KINDS
+from mnse_jax.envs.actuators import ActuatorKind, check_kind, oracle_map
 
 EAPS = (0.1, 0.2, 0.4, 0.5, 0.75, 1.0)
 KINDS = ("saturation", "deadzone")
@@ -195,3 +199,73 @@ def test_oracle_wrapper_steps_the_env_with_the_mapped_action(eap_in_state: bool)
         TrainConfig.from_preset("smoke", env="pointmass", actuator="none", oracle_map=True)
     with pytest.raises(ValueError, match="oracle_map=True needs"):
         registry.make("pointmass", actuator="none", oracle_map=True)
+
+
+def _half(u: jax.Array, eap: float) -> jax.Array:
+    """A toy actuator kind's forward map: y = u / 2, nothing redundant."""
+    return 0.5 * u
+
+
+TOY = ActuatorKind(  # a toy kind as one entry
+    forward=_half,
+    redundant=lambda u, eap: jnp.zeros(jnp.shape(u), dtype=bool),
+    oracle=lambda e, eap: jnp.clip(2.0 * e, -1.0, 1.0),
+    oracle_log_slope=lambda eap: float(np.log(2.0)),
+    pieces=lambda eap: ([(-1.0, 1.0)], []),
+)
+
+
+def test_a_new_kind_is_one_entry_and_the_env_steps_with_its_forward_map(monkeypatch: pytest.MonkeyPatch) -> None:
+    """A kind added as one `ActuatorKind` entry plus one line is what `make`'s env applies: the pointmass stepped
+    through it equals a pointmass without an actuator stepped with u / 2, and the redundant share is its mask's."""
+    from mnse_jax.envs import registry
+
+    monkeypatch.setitem(ACTUATOR_KINDS, "half", TOY)  # the one line
+    toy = registry.make("pointmass", actuator="half", eap=0.5, auto_reset=False)
+    plain = registry.make("pointmass", actuator="none", auto_reset=False)
+    state = plain.reset(jax.random.PRNGKey(0))
+    u = jnp.asarray([0.8, -0.6])
+    a, b = jax.jit(toy.step)(state, u), jax.jit(plain.step)(state, u / 2)
+    np.testing.assert_array_equal(a.obs, b.obs)
+    assert not np.array_equal(np.asarray(a.obs), np.asarray(jax.jit(plain.step)(state, u).obs))
+    assert float(a.info["redundant_fraction"]) == 0.0
+    np.testing.assert_allclose(apply_actuator(oracle_map(u / 2, 0.5, "half"), 0.5, "half"), u / 2)
+    assert redundant_mask(u, 0.5, "half").dtype == bool
+    check_kind("half")
+
+
+def test_a_kind_missing_a_part_fails_where_it_is_defined() -> None:
+    """Every part is required: leaving one out, or giving a value that is not a function, is an error at definition,
+    never a kind that silently behaves like another."""
+    parts = {f: getattr(TOY, f) for f in ("forward", "redundant", "oracle", "oracle_log_slope", "pieces")}
+    for name in parts:
+        with pytest.raises(TypeError, match=name):
+            ActuatorKind(**{k: v for k, v in parts.items() if k != name})
+        with pytest.raises(TypeError, match=name):
+            ActuatorKind(**{**parts, name: None})
+    assert set(ACTUATOR_KINDS) == set(ACTUATORS) == {"none", "saturation", "deadzone"}
+    assert all(isinstance(k, ActuatorKind) for k in ACTUATOR_KINDS.values())
+
+
+@pytest.mark.parametrize("kind", ACTUATORS)
+@pytest.mark.parametrize("eap", (0.3, 1.0))
+def test_linear_pieces_are_where_the_slope_is_the_oracle_slope_and_atoms_are_flat(kind: str, eap: float) -> None:
+    """The table's pieces tile [-1, 1]; on the linear ones dy/du = exp(-oracle_log_slope) by finite differences (the
+    measures' assumption), and y is constant on each atom."""
+    from mnse_jax.envs.actuators import linear_pieces, oracle_log_slope
+
+    linear, atoms = linear_pieces(eap, kind)
+    ends = sorted(linear + atoms)
+    assert ends[0][0] == -1.0 and ends[-1][1] == 1.0
+    assert all(np.isclose(a[1], b[0]) for a, b in itertools.pairwise(ends))
+    h = 1e-3
+    for lo, hi in linear:
+        if hi - lo < 4 * h:
+            continue
+        u = jnp.linspace(lo + h, hi - h, 7)
+        y = lambda v: np.asarray(apply_actuator(v, eap, kind), np.float64)
+        slope = (y(u + h / 2) - y(u - h / 2)) / h
+        np.testing.assert_allclose(slope, np.exp(-oracle_log_slope(eap, kind)), rtol=1e-3)
+    for lo, hi in atoms:
+        y = np.asarray(apply_actuator(jnp.linspace(lo, hi, 9)[1:-1], eap, kind))
+        np.testing.assert_allclose(y, y[0], atol=1e-6)

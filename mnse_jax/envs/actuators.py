@@ -5,20 +5,26 @@ Paper section 6.1, Eq. 14: the policy action ``u`` in [-1, 1] is stretched to ``
 fraction ``eap`` (Effective Action Proportion) of ``u``'s range changes ``y``; the rest is redundant
 (many ``u`` give the same ``y``), which is what makes policy entropy a poor proxy for next-state entropy.
 
-All functions are pure and jit/vmap/grad friendly; ``eap`` may be a Python number (validated) or a
-traced array (not validated). ``kind`` must always be a static string.
+Each kind is one ``ActuatorKind`` entry of ``KINDS`` (its forward map, redundant region, oracle map and slope,
+linear pieces); the module's functions read the entry, so a new kind is one entry (docs/extending.md). All
+functions are pure and jit/vmap/grad friendly; ``eap`` may be a Python number (validated) or a traced array (not
+validated). ``kind`` must always be a static string.
 """
 
 from __future__ import annotations
 
 import numbers
+from collections.abc import Callable
+from dataclasses import dataclass, fields
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from brax.envs.base import Env, State, Wrapper
 
-ACTUATORS: tuple[str, ...] = ("none", "saturation", "deadzone")
+Eap = float | jax.Array
+OUTPUT = "actuator_output"  # the info key where ``ActuatorWrapper.step`` leaves y when the state has it
+Interval = tuple[float, float]
 
 
 def check_eap(eap: float | jax.Array) -> None:
@@ -29,12 +35,6 @@ def check_eap(eap: float | jax.Array) -> None:
         values = np.asarray(eap, dtype=np.float64)
         if not np.all((values > 0.0) & (values <= 1.0)):
             raise ValueError(f"eap={eap!r} is outside (0, 1]")
-
-
-def check_kind(kind: str) -> None:
-    """Raise ValueError when ``kind`` is not one of ACTUATORS."""
-    if not isinstance(kind, str) or kind not in ACTUATORS:
-        raise ValueError(f"actuator kind={kind!r} is not one of {ACTUATORS}")
 
 
 def _stretch(u: jax.Array, eap: float | jax.Array) -> jax.Array:
@@ -60,6 +60,69 @@ def deadzone(u: jax.Array, eap: float | jax.Array) -> jax.Array:
     return jnp.where(x >= high, x - high, jnp.where(x <= low, x - low, jnp.zeros_like(x)))
 
 
+@dataclass(frozen=True)
+class ActuatorKind:
+    """The parts of one actuator nonlinearity; ``KINDS`` holds one per kind. Every part is required (a kind missing
+    one is a TypeError where it is defined), so no function of this module can fall through to another kind's
+    behaviour. ``u`` is the policy action in [-1, 1], ``e`` the policy range, ``eap`` already validated."""
+
+    forward: Callable[[jax.Array, Eap], jax.Array]
+    """y = forward(u, eap), the actuator output that the env receives."""
+    redundant: Callable[[jax.Array, Eap], jax.Array]
+    """Bool mask of the open region where dy/du = 0 (``redundant_mask``)."""
+    oracle: Callable[[jax.Array, Eap], jax.Array]
+    """u = oracle(e, eap) with forward(u) = e on [-1, 1] (``oracle_map``)."""
+    oracle_log_slope: Callable[[float], float]
+    """ln |d oracle / de| (``oracle_log_slope``); y's slope in u on its linear pieces is its negative."""
+    pieces: Callable[[float], tuple[list[Interval], list[Interval]]]
+    """(the u-intervals where y is linear in u, the u-intervals that y maps to one value), tiling [-1, 1]."""
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            if not callable(getattr(self, f.name)):
+                raise TypeError(f"actuator kind part {f.name}={getattr(self, f.name)!r} is not callable")
+
+
+def _no_redundancy(u: jax.Array, eap: Eap) -> jax.Array:
+    return jnp.zeros(jnp.shape(u), dtype=bool)
+
+
+def _log_eap(eap: float) -> float:
+    return float(np.log(eap))
+
+
+KINDS: dict[str, ActuatorKind] = {
+    "none": ActuatorKind(
+        forward=lambda u, eap: u,
+        redundant=_no_redundancy,
+        oracle=lambda e, eap: e,
+        oracle_log_slope=lambda eap: 0.0,
+        pieces=lambda eap: ([(-1.0, 1.0)], []),
+    ),
+    "saturation": ActuatorKind(
+        forward=saturation,
+        redundant=lambda u, eap: jnp.abs(u / eap) > 1.0,
+        oracle=lambda e, eap: eap * e,
+        oracle_log_slope=_log_eap,
+        pieces=lambda eap: ([(-eap, eap)], [(-1.0, -eap), (eap, 1.0)]),
+    ),
+    "deadzone": ActuatorKind(
+        forward=deadzone,
+        redundant=lambda u, eap: jnp.abs(u / eap) < 1.0 / eap - 1.0,
+        oracle=lambda e, eap: jnp.sign(e) * (1.0 - eap + eap * jnp.abs(e)),
+        oracle_log_slope=_log_eap,
+        pieces=lambda eap: ([(-1.0, -(1.0 - eap)), (1.0 - eap, 1.0)], [(-(1.0 - eap), 1.0 - eap)]),
+    ),
+}
+ACTUATORS: tuple[str, ...] = tuple(KINDS)
+
+
+def check_kind(kind: str) -> None:
+    """Raise ValueError when ``kind`` is not one of the kinds in ``KINDS``."""
+    if not isinstance(kind, str) or kind not in KINDS:
+        raise ValueError(f"actuator kind={kind!r} is not one of {tuple(KINDS)}")
+
+
 def redundant_mask(u: jax.Array, eap: float | jax.Array, kind: str) -> jax.Array:
     """True where component ``u`` lies in the redundant (zero-derivative) region of the actuator.
 
@@ -67,24 +130,15 @@ def redundant_mask(u: jax.Array, eap: float | jax.Array, kind: str) -> jax.Array
     not even u = +-1, and the mask equals ``grad(apply_actuator) == 0`` everywhere.
     """
     check_kind(kind)
-    x = _stretch(u, eap)
-    if kind == "none":
-        return jnp.zeros(x.shape, dtype=bool)
-    if kind == "saturation":
-        return jnp.abs(x) > 1.0
-    high = 1.0 / eap - 1.0
-    return jnp.abs(x) < high
+    check_eap(eap)
+    return KINDS[kind].redundant(jnp.asarray(u), eap)
 
 
 def apply_actuator(u: jax.Array, eap: float | jax.Array, kind: str) -> jax.Array:
-    """Dispatch on ``kind`` in ACTUATORS; "none" is the identity (``eap`` still validated)."""
+    """The actuator output y of ``kind`` (``KINDS``); "none" is the identity (``eap`` still validated)."""
     check_kind(kind)
-    if kind == "none":
-        check_eap(eap)
-        return jnp.asarray(u)
-    if kind == "saturation":
-        return saturation(u, eap)
-    return deadzone(u, eap)
+    check_eap(eap)
+    return KINDS[kind].forward(jnp.asarray(u), eap)
 
 
 def oracle_map(e: jax.Array, eap: float | jax.Array, kind: str) -> jax.Array:
@@ -95,12 +149,7 @@ def oracle_map(e: jax.Array, eap: float | jax.Array, kind: str) -> jax.Array:
     redundancy-removing map can reach (an oracle baseline: `oracle_map=true`).
     """
     check_kind(kind)
-    e = jnp.asarray(e)
-    if kind == "none":
-        return e
-    if kind == "saturation":
-        return eap * e
-    return jnp.sign(e) * (1.0 - eap + eap * jnp.abs(e))
+    return KINDS[kind].oracle(jnp.asarray(e), eap)
 
 
 def oracle_log_slope(eap: float, kind: str) -> float:
@@ -114,7 +163,14 @@ def oracle_log_slope(eap: float, kind: str) -> float:
     """
     check_kind(kind)
     check_eap(eap)
-    return 0.0 if kind == "none" else float(np.log(eap))
+    return KINDS[kind].oracle_log_slope(eap)
+
+
+def linear_pieces(eap: float, kind: str) -> tuple[list[Interval], list[Interval]]:
+    """(u-intervals where y is linear in u with slope exp(-oracle_log_slope), u-intervals mapped to one value)."""
+    check_kind(kind)
+    check_eap(eap)
+    return KINDS[kind].pieces(eap)
 
 
 class ActuatorWrapper(Wrapper):
@@ -122,7 +178,8 @@ class ActuatorWrapper(Wrapper):
 
     ``state.info["redundant_fraction"]`` (float32 scalar per env) is the share of action components in
     the redundant region on the last step; reset sets it to 0.0 so the pytree structure never changes.
-    The inner env (and so its control cost) sees the actuator output y, i.e. the effort really applied.
+    The inner env (and so its control cost) sees the actuator output y, i.e. the effort really applied. A state
+    whose info has the key ``OUTPUT`` ("actuator_output") gets y there on the step, for a wrapper that needs it.
 
     ``eap_in_state=True`` makes the EAP a traced value of the env state instead of a compile-time constant:
     reset stores ``info["eap"]`` (float32 scalar, ``eap`` until someone overwrites it, as the trainer does for
@@ -157,7 +214,10 @@ class ActuatorWrapper(Wrapper):
         y = apply_actuator(u, eap, self.kind)  # (act_dim,)
         frac = jnp.mean(redundant_mask(u, eap, self.kind).astype(jnp.float32), axis=-1)  # ()
         nstate = self.env.step(state, y)
-        return nstate.replace(info={**nstate.info, "redundant_fraction": frac})
+        info = {**nstate.info, "redundant_fraction": frac}
+        if OUTPUT in state.info:  # an outer wrapper asked for y (`CtrlCostOnU`)
+            info[OUTPUT] = y
+        return nstate.replace(info=info)
 
 
 class OracleMapWrapper(Wrapper):

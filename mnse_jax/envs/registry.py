@@ -20,7 +20,7 @@ import brax.envs
 import jax
 from brax.envs.base import Env
 
-from mnse_jax.envs.actuators import ACTUATORS, ActuatorWrapper, OracleMapWrapper, check_eap
+from mnse_jax.envs.actuators import KINDS, ActuatorWrapper, OracleMapWrapper, check_eap
 from mnse_jax.envs.ctrl_cost import check_ctrl_cost_on, place_ctrl_cost
 from mnse_jax.envs.onestep import OneStep
 from mnse_jax.envs.pointmass import PointMass
@@ -60,8 +60,8 @@ class EnvSpec:
     """The optional dependencies the env needs, as ``pip install -e ".[extra]"`` names them; None: none."""
 
     def __post_init__(self) -> None:
-        if self.actuator not in ACTUATORS:
-            raise ValueError(f"{self.name}: actuator={self.actuator!r} is not one of {ACTUATORS}")
+        if self.actuator not in KINDS:
+            raise ValueError(f"{self.name}: actuator={self.actuator!r} is not one of {tuple(KINDS)}")
         if self.paper_eap is not None:
             check_eap(self.paper_eap)
         if self.solver is not None and (len(self.solver) != 2 or min(self.solver) < 1):
@@ -147,8 +147,8 @@ def resolve_actuator(env: str, actuator: str) -> str:
     entry = get(env)
     if actuator == "default":
         return entry.actuator
-    if not isinstance(actuator, str) or actuator not in ACTUATORS:
-        raise ValueError(f"actuator={actuator!r} is not allowed; allowed: {', '.join(('default', *ACTUATORS))}")
+    if not isinstance(actuator, str) or actuator not in KINDS:
+        raise ValueError(f"actuator={actuator!r} is not allowed; allowed: {', '.join(('default', *KINDS))}")
     return actuator
 
 

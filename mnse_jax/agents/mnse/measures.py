@@ -51,16 +51,18 @@ def inner_bin_entropy(loc: jax.Array, scale: jax.Array, n_bins: int) -> jax.Arra
 
 def _cont_intervals(theta: jax.Array, floor: float, eap: float, kind: str) -> tuple[list, list]:
     """The e-intervals (lo, hi), each (A,), where the actuator is linear, and the atoms' e-intervals."""
+    from mnse_jax.envs.actuators import linear_pieces  # late: envs imports brax
+
     a_dim = theta.shape[0]
-    inv = lambda u: action_map.inverse(theta, jnp.full((1, a_dim), u, jnp.float32), floor)[0]  # (A,)
     one = jnp.ones((a_dim,), jnp.float32)
-    if kind == "none":
-        return [(-one, one)], []
-    if kind == "saturation":
-        lo, hi = inv(-eap), inv(eap)
-        return [(lo, hi)], [(-one, lo), (hi, one)]
-    lo, hi = inv(-(1.0 - eap)), inv(1.0 - eap)
-    return [(-one, lo), (hi, one)], [(lo, hi)]
+
+    def inv(u: float) -> jax.Array:  # (A,) the e that the map sends to u; the range's ends are fixed points
+        if abs(u) == 1.0:
+            return u * one
+        return action_map.inverse(theta, jnp.full((1, a_dim), u, jnp.float32), floor)[0]
+
+    linear, atoms = linear_pieces(eap, kind)
+    return [(inv(lo), inv(hi)) for lo, hi in linear], [(inv(lo), inv(hi)) for lo, hi in atoms]
 
 
 def _gaussian_parts(za: jax.Array, zb: jax.Array, scale: jax.Array) -> jax.Array:
@@ -90,7 +92,9 @@ def actuator_entropy(
     loc, scale (..., A); theta (A, N) the map (zeros (A, 1): the identity). Returns ((..., A), (..., A)).
     """
     intervals, atoms = _cont_intervals(theta, floor, eap, kind)
-    log_k = action_map.log_slopes(theta, floor) - (0.0 if kind == "none" else jnp.log(eap))  # (A, N) log dy/de
+    from mnse_jax.envs.actuators import oracle_log_slope  # y's log slope in u on its linear pieces: the negative
+
+    log_k = action_map.log_slopes(theta, floor) - oracle_log_slope(eap, kind)  # (A, N) log dy/de
     edges = bin_edges(theta.shape[-1])  # (N + 1,) the map's segments in e
     seg_lo, seg_hi = edges[:-1], edges[1:]
     atom_mass = jnp.zeros_like(loc)
