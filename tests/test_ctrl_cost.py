@@ -61,3 +61,31 @@ def test_ant_reward_differs_by_exactly_the_control_cost_difference() -> None:
     expect = 0.5 * (np.sum(y**2) - np.sum(np.asarray(u, np.float64) ** 2))
     np.testing.assert_allclose(float(su.reward - sy.reward), expect, rtol=1e-5)
     np.testing.assert_allclose(float(su.metrics["reward_ctrl"] - sy.metrics["reward_ctrl"]), expect, rtol=1e-5)
+
+
+@pytest.mark.parametrize("kind", ["saturation", "deadzone"])
+def test_the_cost_on_u_uses_the_actuator_output_of_the_step(kind: str) -> None:
+    """CtrlCostOnU reads y from the actuator wrapper's step (not a second actuator pass): the reward moves by exactly
+    w (|y|^2 - |u|^2) with y the actuator's closed form in float64, under jit and vmap, and the state's info keys are
+    those of the stack without it (the output is removed on the way out)."""
+    from mnse_jax.envs.actuators import ActuatorWrapper
+    from mnse_jax.envs.ctrl_cost import CtrlCost
+    from mnse_jax.envs.pointmass import PointMass
+
+    eap, w = 0.4, 0.3
+    plain = ActuatorWrapper(PointMass(), kind, eap)
+    on_u = CtrlCostOnU(ActuatorWrapper(PointMass(), kind, eap), CtrlCost(w))
+    keys = jax.random.split(jax.random.PRNGKey(0), 16)
+    state = jax.vmap(plain.reset)(keys)
+    u = jnp.asarray(np.random.default_rng(3).uniform(-1, 1, size=(16, 2)), jnp.float32)
+    sy, su = jax.jit(jax.vmap(plain.step))(state, u), jax.jit(jax.vmap(on_u.step))(state, u)
+    x = np.asarray(u, np.float64) / eap
+    if kind == "saturation":
+        y = np.clip(x, -1, 1)
+    else:
+        high = 1 / eap - 1
+        y = np.where(np.abs(x) < high, 0.0, x - np.sign(x) * high)
+    expect = w * (np.sum(y**2, -1) - np.sum(np.asarray(u, np.float64) ** 2, -1))
+    np.testing.assert_allclose(np.asarray(su.reward - sy.reward), expect, rtol=1e-5, atol=1e-6)
+    np.testing.assert_array_equal(su.obs, sy.obs)
+    assert jax.tree_util.tree_structure(su) == jax.tree_util.tree_structure(sy)

@@ -20,7 +20,7 @@ import jax
 import jax.numpy as jnp
 from brax.envs.base import Env, State, Wrapper
 
-from mnse_jax.envs.actuators import apply_actuator
+from mnse_jax.envs.actuators import OUTPUT
 
 CTRL_COST_ON: tuple[str, ...] = ("y", "u")
 RESCALED: tuple[str, ...] = ("humanoid",)  # envs whose cost is on the action rescaled to ctrl_range
@@ -65,7 +65,10 @@ def cost_of(name: str, env: Env) -> CtrlCost | None:
 
 
 class CtrlCostOnU(Wrapper):
-    """Wraps an ``ActuatorWrapper``: the reward pays the control cost of u instead of the y the env received."""
+    """Wraps an ``ActuatorWrapper``: the reward pays the control cost of u instead of the y the env received.
+
+    y is the actuator's own output of the step (``info["actuator_output"]``, asked for on the way in and removed on
+    the way out, so the state's pytree is the wrapped env's)."""
 
     def __init__(self, env: Env, cost: CtrlCost, metric: str = "reward_ctrl") -> None:
         super().__init__(env)
@@ -74,13 +77,15 @@ class CtrlCostOnU(Wrapper):
     def step(self, state: State, action: jax.Array) -> State:
         """Step the actuator-wrapped env and move the control cost from y to u (same dynamics)."""
         u = jnp.clip(action, -1.0, 1.0)  # (act_dim,)
-        y = apply_actuator(u, self.env.eap_of(state), self.env.kind)  # what the inner env received
-        nstate = self.env.step(state, action)
+        asked = state.replace(info={**state.info, OUTPUT: jnp.zeros_like(u)})
+        nstate = self.env.step(asked, action)
+        info = dict(nstate.info)
+        y = info.pop(OUTPUT)  # (act_dim,) what the inner env received, left by the actuator wrapper
         delta = reward_correction(u, y, self.cost)  # ()
         metrics = dict(nstate.metrics)
         if self.metric in metrics:
             metrics[self.metric] = metrics[self.metric] + delta
-        return nstate.replace(reward=nstate.reward + delta, metrics=metrics)
+        return nstate.replace(reward=nstate.reward + delta, metrics=metrics, info=info)
 
 
 def place_ctrl_cost(env: Env, name: str, physics: Env, ctrl_cost_on: str) -> Env:
