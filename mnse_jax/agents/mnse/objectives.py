@@ -18,7 +18,7 @@ import jax.numpy as jnp
 
 from mnse_jax.agents.mnse import action_map
 from mnse_jax.agents.mnse.inverse_target import LogPinvFn, make_log_pinv
-from mnse_jax.agents.mnse.losses import joint_theta_gradient, pathwise_theta_loss, residual_next_state, theta_loss
+from mnse_jax.agents.mnse.losses import joint_theta_gradient, residual_next_state, theta_loss
 from mnse_jax.agents.sac.agent import SACParts, SACState
 from mnse_jax.core.networks import log_prob
 from mnse_jax.core.types import Metrics, PyTree, Transition
@@ -96,8 +96,20 @@ def joint(parts: MNSEParts, theta: jax.Array, x: ThetaInputs) -> tuple[jax.Array
 
 
 def gap_pathwise(parts: MNSEParts, theta: jax.Array, x: ThetaInputs) -> tuple[jax.Array, Metrics]:
-    """The gap alone, -mean log p_inv(e | s, s'(f_theta(e))), pathwise through the forward model."""
-    loss = lambda th: pathwise_theta_loss(th, x.e, through_model(parts, x, x.e), slope_floor=parts.floor)
+    """The gap alone, -mean log p_inv(e | s, s'(f_theta(e))), pathwise through the forward model.
+
+    Here e = f_theta^{-1}(a_t) at this theta, so f_theta(e) = a_t and s'(a_t) = s'_t: the chain rule
+    d/dtheta = (d log p_inv / d s' at s'_t) (dg/da at a_t) (df/dtheta at e) needs p_inv's and g's values only at
+    the batch itself, where the update already has p_inv's logits (XLA shares that forward pass) and g's value at a_t.
+    """
+    inverse, model = jax.lax.stop_gradient((x.inverse, x.model))
+    b = x.batch
+    gap_of_next = lambda s: jnp.mean(x.pinv_fn(parts.inverse_apply(inverse, b.obs, s), x.e))
+    d_next = jax.grad(gap_of_next)(b.next_obs)  # (B, obs)
+    _, g_vjp = jax.vjp(lambda a: parts.model_apply(model, b.obs, a), b.action)
+    (d_action,) = g_vjp(d_next)  # (B, A): d mean log p_inv / d a at a_t
+    e = jax.lax.stop_gradient(x.e)
+    loss = lambda th: -jnp.sum(d_action * action_map.forward(th, e, parts.floor))
     return jax.grad(loss)(theta), {}
 
 
