@@ -6,12 +6,12 @@ Each update step, on one minibatch (Algorithm 1, lines 8-10):
    stored environment action re-inverted with the current map, f^{-1}(a_t; theta); with `joint` it is the inner
    action the policy sampled (Algorithm 1, line 6), so that theta cannot gain by re-binning the same a_t. With
    `mnse.inverse_target=applied` p_inv is fit on the applied action's bins instead and converted to e's bins through
-   the current map (`inverse_target`);
+   the current map (`inverse_target`). `objectives.inverse_fit` is where this is chosen;
 2. one step of theta with the updated p_inv. `paper`: the gap term alone, along `mnse.theta_estimator` (`model`:
    pathwise through a learned forward model g(s, a), fit by MSE on the same minibatch first; `paper`: Eq. 13;
    `score`: the full score function). `joint`: Eq. 9, Q(s, f_theta(e)) + w * alpha * gap (w =
    `mnse.gap_weight`; 0: theta on Q alone, a control), pathwise through the critic and through g
-   (`losses.joint_theta_gradient`);
+   (`losses.joint_theta_gradient`). Each is one entry of `objectives.THETA_OBJECTIVES`, called the same way;
 3. one SAC step of the inner policy with the new theta held fixed: the critic is on the environment action a
    (whose meaning does not change when theta moves), the actor is reparameterized through f_theta. The entropy
    term is the inner policy's log pi_i(e|s) (`mnse.entropy=inner`, Theorem 5.1) or the applied action's
