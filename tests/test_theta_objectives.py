@@ -12,7 +12,8 @@ import pytest
 from batches import random_batch
 
 from mnse_jax.agents.mnse import action_map
-from mnse_jax.agents.mnse.losses import THETA_ESTIMATORS, pathwise_theta_loss, residual_next_state
+from mnse_jax.agents.mnse.config import THETA_ESTIMATORS
+from mnse_jax.agents.mnse.losses import pathwise_theta_loss, residual_next_state
 from mnse_jax.agents.mnse.objectives import THETA_OBJECTIVES, ThetaInputs, inverse_fit, theta_objective
 from mnse_jax.config import ConfigError, TrainConfig
 

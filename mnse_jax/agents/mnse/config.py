@@ -6,6 +6,10 @@ from dataclasses import dataclass
 
 from mnse_jax.config.checks import ConfigError, Section, allowed, field_help, widths
 
+THETA_ESTIMATORS = ("model", "paper", "score")  # model: pathwise through a learned g; paper, score: score functions
+THETA_BASELINES = ("none", "mean")
+OBJECTIVES = ("paper", "joint")
+
 # Algorithm 1 as the paper writes it: theta on the gap alone (line 9), SAC's entropy on the inner policy (Theorem
 # 5.1). The section's defaults were these before the joint objective became the default (docs/mnse.md, section 7).
 ALGORITHM_1 = {"objective": "paper", "entropy": "inner"}
@@ -55,8 +59,8 @@ class MNSEConfig(Section):
     )
 
     def validate(self) -> None:
-        allowed(self.key("theta_estimator"), self.theta_estimator, ("model", "paper", "score"))
-        allowed(self.key("objective"), self.objective, ("paper", "joint"))
+        allowed(self.key("theta_estimator"), self.theta_estimator, THETA_ESTIMATORS)
+        allowed(self.key("objective"), self.objective, OBJECTIVES)
         allowed(self.key("entropy"), self.entropy, ("inner", "applied"))
         allowed(self.key("inverse_target"), self.inverse_target, ("stored", "applied"))
         if self.objective == "joint" and self.theta_estimator != "model":
@@ -79,7 +83,7 @@ class MNSEConfig(Section):
             raise ConfigError(
                 f"{self.key('slope_floor')}={self.slope_floor!r} is out of range; allowed: 0 <= value < 1"
             )
-        allowed(self.key("theta_baseline"), self.theta_baseline, ("none", "mean"))
+        allowed(self.key("theta_baseline"), self.theta_baseline, THETA_BASELINES)
         self._positive("mapping_bins", "inverse_bins", "inverse_lr")
         self._positive("theta_lr", zero_ok=True)  # 0 freezes the map at the identity (a control)
         widths(self.key("inverse_hidden"), self.inverse_hidden)

@@ -17,12 +17,11 @@ import jax
 import jax.numpy as jnp
 
 from mnse_jax.agents.mnse import action_map
+from mnse_jax.agents.mnse.config import THETA_BASELINES, THETA_ESTIMATORS
 from mnse_jax.agents.mnse.inverse_dynamics import accuracy, nll_loss
 from mnse_jax.core.update import weighted_mean
 
-ESTIMATORS = ("paper", "score")  # score-function estimators of theta_loss
-THETA_ESTIMATORS = ("model", "paper", "score")  # what the agent offers: model = pathwise through a learned g
-BASELINES = ("none", "mean")
+ESTIMATORS = tuple(e for e in THETA_ESTIMATORS if e != "model")  # the score-function estimators of theta_loss
 
 
 def _mean(x: jax.Array, weights: jax.Array | None) -> jax.Array:
@@ -80,8 +79,8 @@ def theta_loss(
         has zero mean for the piecewise-linear map, so "mean" changes the expectation (docs/mnse.md).
       slope_floor: the map's k_min (action_map).
     """
-    if baseline not in BASELINES:
-        raise ValueError(f"baseline must be one of {BASELINES}, got {baseline!r}")
+    if baseline not in THETA_BASELINES:
+        raise ValueError(f"baseline must be one of {THETA_BASELINES}, got {baseline!r}")
     if log_pinv_weight.shape != a.shape[:-1]:
         raise ValueError(f"log_pinv_weight must have shape {a.shape[:-1]}, got {log_pinv_weight.shape}")
     w = jax.lax.stop_gradient(log_pinv_weight)  # (B,)
