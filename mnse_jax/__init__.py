@@ -10,9 +10,12 @@ trainers and their compiled programs), `policy` (a trained policy, rollouts, vid
 loop, run directory, checkpoints, metrics, signals), `host` (process settings made before the imports), `analysis`.
 """
 
+import importlib
+from typing import Any
+
 from mnse_jax.runner.interrupt import install_for_commands
 
-install_for_commands()  # python -m mnse_jax.train / play: a signal during the imports below is one line, not lost
+install_for_commands()  # python -m mnse_jax.train / play: a signal during the imports that follow is one line
 
 from mnse_jax.host.cpu_threads import limit_cpu_pool  # noqa: E402
 from mnse_jax.host.gl_backend import choose_gl_backend  # noqa: E402
@@ -20,15 +23,41 @@ from mnse_jax.host.gl_backend import choose_gl_backend  # noqa: E402
 choose_gl_backend()  # before anything imports mujoco, which reads MUJOCO_GL once: see mnse_jax/host/gl_backend.py
 limit_cpu_pool()  # before JAX starts its CPU backend: see mnse_jax/host/cpu_threads.py (a LAPACK deadlock on the CPU)
 
-from mnse_jax import envs, training  # noqa: E402
-from mnse_jax.agents.mnse import action_map, inverse_dynamics  # noqa: E402
-from mnse_jax.analysis import stats, toy  # noqa: E402
-from mnse_jax.config import TrainConfig  # noqa: E402
-from mnse_jax.core import entropy, networks  # noqa: E402
-from mnse_jax.envs import make as make_env  # noqa: E402
-from mnse_jax.policy import load_policy  # noqa: E402
-from mnse_jax.runner.loop import RunResult, run  # noqa: E402
-from mnse_jax.training import Trainer, TrainState, make_trainer  # noqa: E402
+from mnse_jax.config import TrainConfig  # noqa: E402 (first: agents' sections and config import each other)
+
+_WHERE = {
+    "envs": ("mnse_jax.envs", None),
+    "training": ("mnse_jax.training", None),
+    "action_map": ("mnse_jax.agents.mnse.action_map", None),
+    "inverse_dynamics": ("mnse_jax.agents.mnse.inverse_dynamics", None),
+    "stats": ("mnse_jax.analysis.stats", None),
+    "toy": ("mnse_jax.analysis.toy", None),
+    "entropy": ("mnse_jax.core.entropy", None),
+    "networks": ("mnse_jax.core.networks", None),
+    "make_env": ("mnse_jax.envs.build", "make"),
+    "load_policy": ("mnse_jax.policy", "load_policy"),
+    "RunResult": ("mnse_jax.runner.loop", "RunResult"),
+    "run": ("mnse_jax.runner.loop", "run"),
+    "Trainer": ("mnse_jax.training", "Trainer"),
+    "TrainState": ("mnse_jax.training", "TrainState"),
+    "make_trainer": ("mnse_jax.training", "make_trainer"),
+}
+"""The public names, imported on first use (PEP 562): `from mnse_jax.config import TrainConfig` loads no physics."""
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _WHERE:
+        raise AttributeError(f"module 'mnse_jax' has no attribute {name!r}")
+    module, attr = _WHERE[name]
+    value = importlib.import_module(module)
+    value = value if attr is None else getattr(value, attr)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_WHERE})
+
 
 __version__ = "0.1.0"
 

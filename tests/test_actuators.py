@@ -182,11 +182,11 @@ def test_oracle_wrapper_steps_the_env_with_the_mapped_action(eap_in_state: bool)
     """oracle_map=True gives the env the oracle's u, so its step equals a plain env stepped with oracle_map(e), with no
     redundant share; the config refuses it without an actuator nonlinearity."""
     from mnse_jax.config import ConfigError, TrainConfig
-    from mnse_jax.envs import registry
+    from mnse_jax.envs import build
     from mnse_jax.envs.actuators import oracle_map
 
     kw = dict(actuator="saturation", eap=0.4, auto_reset=False, eap_in_state=eap_in_state)
-    plain, oracle = registry.make("pointmass", **kw), registry.make("pointmass", oracle_map=True, **kw)
+    plain, oracle = build.make("pointmass", **kw), build.make("pointmass", oracle_map=True, **kw)
     state = plain.reset(jax.random.PRNGKey(0))
     e = jnp.asarray([0.9, -0.7])
     a = oracle.step(state, e)
@@ -198,7 +198,7 @@ def test_oracle_wrapper_steps_the_env_with_the_mapped_action(eap_in_state: bool)
     with pytest.raises(ConfigError, match="oracle_map=True needs an actuator"):
         TrainConfig.from_preset("smoke", env="pointmass", actuator="none", oracle_map=True)
     with pytest.raises(ValueError, match="oracle_map=True needs"):
-        registry.make("pointmass", actuator="none", oracle_map=True)
+        build.make("pointmass", actuator="none", oracle_map=True)
 
 
 def _half(u: jax.Array, eap: float) -> jax.Array:
@@ -218,11 +218,11 @@ TOY = ActuatorKind(  # a toy kind as one entry
 def test_a_new_kind_is_one_entry_and_the_env_steps_with_its_forward_map(monkeypatch: pytest.MonkeyPatch) -> None:
     """A kind added as one `ActuatorKind` entry plus one line is what `make`'s env applies: the pointmass stepped
     through it equals a pointmass without an actuator stepped with u / 2, and the redundant share is its mask's."""
-    from mnse_jax.envs import registry
+    from mnse_jax.envs import build
 
     monkeypatch.setitem(ACTUATOR_KINDS, "half", TOY)  # the one line
-    toy = registry.make("pointmass", actuator="half", eap=0.5, auto_reset=False)
-    plain = registry.make("pointmass", actuator="none", auto_reset=False)
+    toy = build.make("pointmass", actuator="half", eap=0.5, auto_reset=False)
+    plain = build.make("pointmass", actuator="none", auto_reset=False)
     state = plain.reset(jax.random.PRNGKey(0))
     u = jnp.asarray([0.8, -0.6])
     a, b = jax.jit(toy.step)(state, u), jax.jit(plain.step)(state, u / 2)

@@ -9,9 +9,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mnse_jax.envs import registry
+from mnse_jax.envs import build, registry
+from mnse_jax.envs.action_wrappers import CtrlCostOnU
 from mnse_jax.envs.actuators import apply_actuator
-from mnse_jax.envs.ctrl_cost import CtrlCostOnU, check_ctrl_cost_on, cost_of, reward_correction
+from mnse_jax.envs.ctrl_cost import check_ctrl_cost_on, cost_of, reward_correction
 
 # Read by hand from brax/envs/<env>.py (ctrl_cost_weight defaults) and assets/humanoid.xml (ctrlrange -.4 .4).
 WEIGHTS = {"ant": 0.5, "halfcheetah": 0.1, "hopper": 1e-3, "walker2d": 1e-3, "humanoid": 0.1}
@@ -36,7 +37,7 @@ def test_reward_correction_is_the_env_cost_difference(name: str) -> None:
 
 @pytest.mark.parametrize("name", ["pointmass", "onestep"])
 def test_toy_envs_have_no_control_cost_and_accept_the_option(name: str) -> None:
-    env = registry.make(name, eap=0.4, ctrl_cost_on="u", auto_reset=False)
+    env = build.make(name, eap=0.4, ctrl_cost_on="u", auto_reset=False)
     assert not isinstance(env.env, CtrlCostOnU)  # EpisodeWrapper(ActuatorWrapper(...)): nothing to move
 
 
@@ -44,15 +45,15 @@ def test_bad_ctrl_cost_on_raises() -> None:
     with pytest.raises(ValueError, match="ctrl_cost_on='x'"):
         check_ctrl_cost_on("x")
     with pytest.raises(ValueError, match="ctrl_cost_on"):
-        registry.make("onestep", ctrl_cost_on="a")
+        build.make("onestep", ctrl_cost_on="a")
 
 
 @pytest.mark.slow
 def test_ant_reward_differs_by_exactly_the_control_cost_difference() -> None:
     """End to end on MJX ant (saturation, eap 0.4): same state and action, same next obs, reward(u) - reward(y) =
     0.5 (|y|^2 - |u|^2)."""
-    env_y = registry.make("ant", eap=0.4, auto_reset=False)
-    env_u = registry.make("ant", eap=0.4, auto_reset=False, base=registry.traced(env_y), ctrl_cost_on="u")
+    env_y = build.make("ant", eap=0.4, auto_reset=False)
+    env_u = build.make("ant", eap=0.4, auto_reset=False, base=build.traced(env_y), ctrl_cost_on="u")
     state = jax.jit(env_y.reset)(jax.random.PRNGKey(0))
     u = jnp.asarray(np.random.default_rng(1).uniform(-1, 1, size=8), jnp.float32)
     sy, su = jax.jit(env_y.step)(state, u), jax.jit(env_u.step)(state, u)
@@ -68,7 +69,7 @@ def test_the_cost_on_u_uses_the_actuator_output_of_the_step(kind: str) -> None:
     """CtrlCostOnU reads y from the actuator wrapper's step (not a second actuator pass): the reward moves by exactly
     w (|y|^2 - |u|^2) with y the actuator's closed form in float64, under jit and vmap, and the state's info keys are
     those of the stack without it (the output is removed on the way out)."""
-    from mnse_jax.envs.actuators import ActuatorWrapper
+    from mnse_jax.envs.action_wrappers import ActuatorWrapper
     from mnse_jax.envs.ctrl_cost import CtrlCost
     from mnse_jax.envs.pointmass import PointMass
 

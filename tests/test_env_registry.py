@@ -168,7 +168,7 @@ def _python(*args: str, pythonpath: str | None = None) -> subprocess.CompletedPr
 @pytest.mark.parametrize(
     "args",
     [
-        ("-c", "import mnse_jax.envs"),
+        ("-c", "from mnse_jax.envs import make; from mnse_jax.envs.wrappers import TracedOnce"),
         ("-m", "mnse_jax.train", "--help"),
         ("-c", "from mnse_jax.config.cli import parse_args; parse_args(['preset=smoke', 'env=pointmass'])"),
         ("-c", "from mnse_jax import make_trainer; import mnse_jax.runner.loop"),
@@ -186,9 +186,9 @@ def test_other_warp_failures_still_show(tmp_path: Path) -> None:
     (tmp_path / "warp").mkdir()
     init = tmp_path / "warp" / "__init__.py"
     init.write_text("raise ImportError('warp needs a newer driver')\n")
-    proc = _python("-c", "import mnse_jax.envs", pythonpath=f"{tmp_path}:{ROOT}")
+    proc = _python("-c", "from mnse_jax.envs import make", pythonpath=f"{tmp_path}:{ROOT}")
     assert proc.returncode == 0, proc.stderr
     assert "Failed to import warp: warp needs a newer driver\n" in proc.stdout
     init.write_text("raise RuntimeError('warp is broken')\n")  # mujoco.mjx lets this one escape
-    proc = _python("-c", "import mnse_jax.envs", pythonpath=f"{tmp_path}:{ROOT}")
+    proc = _python("-c", "from mnse_jax.envs import make", pythonpath=f"{tmp_path}:{ROOT}")
     assert proc.returncode == 1 and "RuntimeError: warp is broken" in proc.stderr

@@ -130,10 +130,11 @@ def test_documented_public_api_imports():
     import mnse_jax
 
     for name in ("forward", "inverse", "log_det_jacobian"):
-        assert callable(getattr(mnse_jax.agents.mnse.action_map, name)), name
+        assert callable(getattr(mnse_jax.action_map, name)), name
+    assert mnse_jax.action_map is mnse_jax.agents.mnse.action_map
     for name in ("make", "saturation", "deadzone"):
         assert callable(getattr(mnse_jax.envs, name)), name
-    assert mnse_jax.analysis.toy.__name__ == "mnse_jax.analysis.toy"
+    assert mnse_jax.toy.__name__ == "mnse_jax.analysis.toy" and mnse_jax.make_env is mnse_jax.envs.make
     for name in mnse_jax.__all__:
         assert getattr(mnse_jax, name) is not None, name
     with pytest.raises(AttributeError, match="no attribute 'nope'"):
@@ -188,6 +189,26 @@ def test_importing_the_package_starts_no_jax_backend():
     )
     proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=PACKAGE.parent)
     assert proc.returncode == 0, proc.stderr[-2000:]
+
+
+def test_a_configuration_is_built_without_physics_or_agent_code():
+    """Reading and validating a configuration (every env, actuator and algorithm) imports neither Brax nor MuJoCo
+    nor any MNSE module but its section: `--help`, a config error and `play`'s argument checks stay fast."""
+    import subprocess
+    import sys
+
+    code = (
+        "import sys\n"
+        "from mnse_jax.config import TrainConfig\n"
+        "TrainConfig(); TrainConfig.from_preset('smoke', env='ant', algo='mnse', actuator='deadzone', eap=0.4)\n"
+        "TrainConfig.from_preset('smoke', env='pointmass', algo='ppo', eaps=(0.4, 1.0))\n"
+        "heavy = [m for m in sys.modules if m.split('.')[0] in ('brax', 'mujoco')\n"
+        "         or (m.startswith('mnse_jax.agents.mnse.') and m != 'mnse_jax.agents.mnse.config')]\n"
+        "print(heavy)\n"
+    )
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=PACKAGE.parent)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.strip() == "[]", proc.stdout
 
 
 # The folders from the bottom up: a module may import its own folder and the folders below it. "top" is the

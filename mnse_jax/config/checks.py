@@ -31,7 +31,7 @@ def allowed(name: str, value: Any, options: tuple[str, ...]) -> None:
 
 def nonlinear_actuators() -> str:
     """The actuator kinds with a nonlinearity, as an error's `allowed:` names them (joined by "or")."""
-    from mnse_jax.envs.actuators import ACTUATORS  # late import: envs imports brax
+    from mnse_jax.envs.actuators import ACTUATORS  # late import: jax (the sections that import this module need none)
 
     return " or ".join(kind for kind in ACTUATORS if kind != "none")
 

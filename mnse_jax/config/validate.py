@@ -34,7 +34,7 @@ def choices() -> dict[str, tuple[str, ...]]:
     """Each top-level key with a fixed set of values -> those values, read from where each is declared (the env and
     algorithm registries, the actuators, the control cost, the networks): validation, its errors and `--help` read
     this, so a new env, backend, actuator kind or activation needs no edit here."""
-    from mnse_jax.core.networks import ACTIVATIONS  # late imports: envs imports brax, core.networks jax
+    from mnse_jax.core.networks import ACTIVATIONS  # late imports: jax and flax, not needed to read a config
     from mnse_jax.envs.actuators import ACTUATORS
     from mnse_jax.envs.ctrl_cost import CTRL_COST_ON
     from mnse_jax.envs.registry import BACKENDS, ENV_NAMES
@@ -63,7 +63,7 @@ def unused_section_error(key: str, algo: str) -> ConfigError:
 
 def _check_eaps(c: Any) -> None:
     """`eaps`: a non-empty list of values in (0, 1], and the only sweep key that is set."""
-    from mnse_jax.envs.registry import is_eap  # late import: envs imports brax
+    from mnse_jax.envs.registry import is_eap  # late import: envs.actuators imports jax
 
     if not c.eaps or not all(is_eap(v) for v in c.eaps):
         raise ConfigError(f"eaps={list(c.eaps)!r} is invalid; allowed: a non-empty list of numbers in (0, 1]")
@@ -121,7 +121,7 @@ def validate(c: Any, bounds: dict[str, tuple[Any, str]] | None = None) -> None:
     env's time limit. `bounds` is the table of upper bounds (`train_config.UPPER_BOUNDS`): the keys' own first, the
     derived quantities' (``total_env_steps``, ...) once every key is known to be valid."""
     bounds = bounds or {}
-    from mnse_jax.envs import registry, resolve_actuator  # late import: envs imports brax
+    from mnse_jax.envs import registry, resolve_actuator  # late import: envs.actuators imports jax
 
     if isinstance(c.total_steps, int) and c.total_steps > MAX_STEPS:
         raise ConfigError(f"total_steps={c.total_steps} is out of range; allowed: <= {MAX_STEPS} per seed")

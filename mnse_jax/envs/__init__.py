@@ -1,58 +1,50 @@
-"""Environments for MNSE: nonlinear actuators, auto-reset with final_obs, toy envs and the env registry."""
+"""Environments for MNSE: nonlinear actuators, auto-reset with final_obs, toy envs and the env registry.
 
-from mnse_jax.envs.warp_messages import import_mjx
+The names below are imported on first use (PEP 562), so that reading the registry or the actuator kinds
+(`envs.registry`, `envs.actuators`, as the configuration does) imports no Brax; `make` and the env classes do.
+"""
 
-import_mjx()  # before brax imports mujoco.mjx: without its "Failed to import warp" lines
+from __future__ import annotations
 
-from brax.envs.base import Env, State  # noqa: E402
+import importlib
+from typing import Any
 
-from mnse_jax.envs import registry  # noqa: E402
-from mnse_jax.envs.actuators import (  # noqa: E402
-    ACTUATORS,
-    ActuatorWrapper,
-    apply_actuator,
-    deadzone,
-    redundant_mask,
-    saturation,
-)
-from mnse_jax.envs.onestep import OneStep  # noqa: E402
-from mnse_jax.envs.pointmass import PointMass, PointMassState  # noqa: E402
-from mnse_jax.envs.registry import (  # noqa: E402
-    ENV_NAMES,
-    ENVS,
-    PHYSICS_ENVS,
-    EnvSpec,
-    make,
-    make_pair,
-    resolve_actuator,
-    spec,
-    traced,
-)
-from mnse_jax.envs.wrappers import AutoResetWrapper, EpisodeWrapper, TracedOnce  # noqa: E402
+_WHERE = {
+    "Env": "brax_base",
+    "State": "brax_base",
+    "ACTUATORS": "actuators",
+    "apply_actuator": "actuators",
+    "deadzone": "actuators",
+    "redundant_mask": "actuators",
+    "saturation": "actuators",
+    "ActuatorWrapper": "action_wrappers",
+    "OneStep": "onestep",
+    "PointMass": "pointmass",
+    "PointMassState": "pointmass",
+    "ENV_NAMES": "registry",
+    "ENVS": "registry",
+    "PHYSICS_ENVS": "registry",
+    "EnvSpec": "registry",
+    "resolve_actuator": "registry",
+    "make": "build",
+    "make_pair": "build",
+    "spec": "build",
+    "traced": "build",
+    "AutoResetWrapper": "wrappers",
+    "EpisodeWrapper": "wrappers",
+    "TracedOnce": "wrappers",
+}
 
-__all__ = [
-    "ACTUATORS",
-    "ENVS",
-    "ENV_NAMES",
-    "PHYSICS_ENVS",
-    "ActuatorWrapper",
-    "AutoResetWrapper",
-    "Env",
-    "EnvSpec",
-    "EpisodeWrapper",
-    "OneStep",
-    "PointMass",
-    "PointMassState",
-    "State",
-    "TracedOnce",
-    "apply_actuator",
-    "deadzone",
-    "make",
-    "make_pair",
-    "redundant_mask",
-    "registry",
-    "resolve_actuator",
-    "saturation",
-    "spec",
-    "traced",
-]
+__all__ = sorted(_WHERE)
+
+
+def __getattr__(name: str) -> Any:
+    if name not in _WHERE:
+        raise AttributeError(f"module 'mnse_jax.envs' has no attribute {name!r}")
+    value = getattr(importlib.import_module(f"mnse_jax.envs.{_WHERE[name]}"), name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted({*globals(), *_WHERE})

@@ -1,4 +1,5 @@
-"""Nonlinear actuators (saturation, deadzone) and the wrapper that puts them in front of an env.
+"""Nonlinear actuators (saturation, deadzone) as pure maps; `envs.action_wrappers.ActuatorWrapper` puts one in front
+of an env.
 
 Paper section 6.1, Eq. 14: the policy action ``u`` in [-1, 1] is stretched to ``x = u / eap`` in
 [-1/eap, 1/eap] and passed through a nonlinearity whose output ``y`` spans [-1, 1] again. Exactly a
@@ -20,9 +21,6 @@ from dataclasses import dataclass, fields
 import jax
 import jax.numpy as jnp
 import numpy as np
-from brax.envs.base import Env, State, Wrapper
-
-from mnse_jax.envs import eap_state
 
 Eap = float | jax.Array
 OUTPUT = "actuator_output"  # the info key where ``ActuatorWrapper.step`` leaves y when the state has it
@@ -173,66 +171,3 @@ def linear_pieces(eap: float, kind: str) -> tuple[list[Interval], list[Interval]
     check_kind(kind)
     check_eap(eap)
     return KINDS[kind].pieces(eap)
-
-
-class ActuatorWrapper(Wrapper):
-    """Applies ``apply_actuator(clip(u, -1, 1), eap, kind)`` to every action before the inner step.
-
-    ``state.info["redundant_fraction"]`` (float32 scalar per env) is the share of action components in
-    the redundant region on the last step; reset sets it to 0.0 so the pytree structure never changes.
-    The inner env (and so its control cost) sees the actuator output y, i.e. the effort really applied. A state
-    whose info has the key ``OUTPUT`` ("actuator_output") gets y there on the step, for a wrapper that needs it.
-
-    ``eap_in_state=True`` makes the EAP a traced value of the env state instead of a compile-time constant:
-    reset stores ``info["eap"]`` (float32 scalar, ``eap`` until someone overwrites it, as the trainer does for
-    each run of an ``eaps`` sweep) and every step reads it from there (``eap_of``), so one traced program serves
-    any EAP. The default (False) keeps the constant and today's pytree and numbers exactly.
-    """
-
-    def __init__(self, env: Env, kind: str, eap: float, eap_in_state: bool = False) -> None:
-        super().__init__(env)
-        check_kind(kind)
-        check_eap(eap)
-        self.kind = kind
-        self.eap = eap
-        self.eap_in_state = bool(eap_in_state)
-
-    def eap_of(self, state: State) -> float | jax.Array:
-        """The EAP that acts on ``state``: ``info["eap"]`` with ``eap_in_state``, else the constant."""
-        return eap_state.eap_of(state) if self.eap_in_state else self.eap
-
-    def reset(self, rng: jax.Array) -> State:
-        """Reset the inner env and initialise ``info["redundant_fraction"]`` to 0.0 (and ``info["eap"]``)."""
-        state = self.env.reset(rng)
-        state = state.replace(info={**state.info, "redundant_fraction": jnp.zeros((), jnp.float32)})
-        return eap_state.with_eap(state, self.eap) if self.eap_in_state else state
-
-    def step(self, state: State, action: jax.Array) -> State:
-        """Transform the action through the actuator, step the inner env, record the redundant share."""
-        eap = self.eap_of(state)
-        u = jnp.clip(action, -1.0, 1.0)  # (act_dim,)
-        y = apply_actuator(u, eap, self.kind)  # (act_dim,)
-        frac = jnp.mean(redundant_mask(u, eap, self.kind).astype(jnp.float32), axis=-1)  # ()
-        nstate = self.env.step(state, y)
-        info = {**nstate.info, "redundant_fraction": frac}
-        if OUTPUT in state.info:  # an outer wrapper asked for y (`CtrlCostOnU`)
-            info[OUTPUT] = y
-        return nstate.replace(info=info)
-
-
-class OracleMapWrapper(Wrapper):
-    """Puts ``oracle_map`` in front of the actuator stack: the env (and a control cost charged on u) sees u.
-
-    The EAP is the one the actuator acts with (``info["eap"]`` in an EAP sweep, else the constant).
-    """
-
-    def __init__(self, env: Env, kind: str, eap: float, eap_in_state: bool = False) -> None:
-        super().__init__(env)
-        check_kind(kind)
-        check_eap(eap)
-        self.kind, self.eap, self.eap_in_state = kind, eap, bool(eap_in_state)
-
-    eap_of = ActuatorWrapper.eap_of  # the same rule: info["eap"] in a sweep, else the constant
-
-    def step(self, state: State, action: jax.Array) -> State:
-        return self.env.step(state, oracle_map(jnp.clip(action, -1.0, 1.0), self.eap_of(state), self.kind))

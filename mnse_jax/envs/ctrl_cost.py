@@ -14,13 +14,13 @@ control cost: the option is accepted there and changes nothing. docs/environment
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import jax
 import jax.numpy as jnp
-from brax.envs.base import Env, State, Wrapper
 
-from mnse_jax.envs.actuators import OUTPUT
+if TYPE_CHECKING:
+    from brax.envs.base import Env
 
 CTRL_COST_ON: tuple[str, ...] = ("y", "u")
 RESCALED: tuple[str, ...] = ("humanoid",)  # envs whose cost is on the action rescaled to ctrl_range
@@ -62,36 +62,3 @@ def cost_of(name: str, env: Env) -> CtrlCost | None:
         rng = env.sys.actuator.ctrl_range  # (act_dim, 2)
         return CtrlCost(float(weight), jnp.asarray(rng[:, 0]), jnp.asarray(rng[:, 1]))
     return CtrlCost(float(weight))
-
-
-class CtrlCostOnU(Wrapper):
-    """Wraps an ``ActuatorWrapper``: the reward pays the control cost of u instead of the y the env received.
-
-    y is the actuator's own output of the step (``info["actuator_output"]``, asked for on the way in and removed on
-    the way out, so the state's pytree is the wrapped env's)."""
-
-    def __init__(self, env: Env, cost: CtrlCost, metric: str = "reward_ctrl") -> None:
-        super().__init__(env)
-        self.cost, self.metric = cost, metric
-
-    def step(self, state: State, action: jax.Array) -> State:
-        """Step the actuator-wrapped env and move the control cost from y to u (same dynamics)."""
-        u = jnp.clip(action, -1.0, 1.0)  # (act_dim,)
-        asked = state.replace(info={**state.info, OUTPUT: jnp.zeros_like(u)})
-        nstate = self.env.step(asked, action)
-        info = dict(nstate.info)
-        y = info.pop(OUTPUT)  # (act_dim,) what the inner env received, left by the actuator wrapper
-        delta = reward_correction(u, y, self.cost)  # ()
-        metrics = dict(nstate.metrics)
-        if self.metric in metrics:
-            metrics[self.metric] = metrics[self.metric] + delta
-        return nstate.replace(reward=nstate.reward + delta, metrics=metrics, info=info)
-
-
-def place_ctrl_cost(env: Env, name: str, physics: Env, ctrl_cost_on: str) -> Env:
-    """``env`` (an ``ActuatorWrapper``) unchanged for "y" or an env without a control cost, else ``CtrlCostOnU``."""
-    check_ctrl_cost_on(ctrl_cost_on)
-    cost = cost_of(name, physics)
-    if ctrl_cost_on == "y" or cost is None:
-        return env
-    return CtrlCostOnU(env, cost, METRIC.get(name, "reward_ctrl"))

@@ -16,7 +16,8 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from brax.envs.base import Env, State
+
+from mnse_jax.envs.brax_base import Env, State
 
 
 class OneStep(Env):

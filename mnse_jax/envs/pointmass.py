@@ -28,8 +28,9 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from brax.envs.base import Env, State
 from flax import struct
+
+from mnse_jax.envs.brax_base import Env, State
 
 
 @struct.dataclass

@@ -22,8 +22,9 @@ from __future__ import annotations
 
 import jax
 import jax.numpy as jnp
-from brax.envs.base import Env, State, Wrapper
 from brax.envs.wrappers.training import EpisodeWrapper
+
+from mnse_jax.envs.brax_base import Env, State, Wrapper
 
 __all__ = ["AutoResetWrapper", "EpisodeWrapper", "TracedOnce"]
 

@@ -2,10 +2,9 @@
 
 from __future__ import annotations
 
-from brax.envs.base import Env
-
 from mnse_jax.agents import registry as algorithms
 from mnse_jax.config import TrainConfig
+from mnse_jax.envs.brax_base import Env
 from mnse_jax.training.base import Trainer
 from mnse_jax.training.off_policy import make_off_policy_trainer
 from mnse_jax.training.on_policy import make_on_policy_trainer

@@ -32,9 +32,9 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
-from brax.envs.base import Env, State
 from flax import struct
 
+from mnse_jax.envs.brax_base import Env, State
 from mnse_jax.envs.metaworld.model import (
     FRAME_SKIP,
     MOCAP_QUAT,
