@@ -211,6 +211,21 @@ def test_a_configuration_is_built_without_physics_or_agent_code():
     assert proc.stdout.strip() == "[]", proc.stdout
 
 
+def test_every_actuator_kind_has_all_its_parts():
+    """Each entry of the actuator table has every part, each callable (a kind missing one is a TypeError where it is
+    defined: tests/test_actuators.py), and the configuration offers exactly the table's kinds."""
+    import dataclasses
+
+    from mnse_jax.config.validate import choices
+    from mnse_jax.envs.actuators import KINDS, ActuatorKind
+
+    parts = [f.name for f in dataclasses.fields(ActuatorKind)]
+    assert len(parts) >= 5 and set(KINDS) >= {"none", "saturation", "deadzone"}
+    for name, kind in KINDS.items():
+        assert all(callable(getattr(kind, part)) for part in parts), name
+    assert choices()["actuator"] == ("default", *KINDS)
+
+
 # The folders from the bottom up: a module may import its own folder and the folders below it. "top" is the
 # package's own modules (`mnse_jax/__init__.py`, the `train` and `play` commands).
 LAYERS = ("core", "host", "envs", "config", "agents", "training", "policy", "runner", "analysis", "top")

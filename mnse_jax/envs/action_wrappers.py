@@ -36,7 +36,7 @@ class ActuatorWrapper(Wrapper):
     ``eap_in_state=True`` makes the EAP a traced value of the env state instead of a compile-time constant:
     reset stores ``info["eap"]`` (float32 scalar, ``eap`` until someone overwrites it, as the trainer does for
     each run of an ``eaps`` sweep) and every step reads it from there (``eap_of``), so one traced program serves
-    any EAP. The default (False) keeps the constant and today's pytree and numbers exactly.
+    any EAP. The default (False) keeps the EAP a constant: no key in the state, the same numbers.
     """
 
     def __init__(self, env: Env, kind: str, eap: float, eap_in_state: bool = False) -> None:

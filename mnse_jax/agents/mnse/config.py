@@ -11,7 +11,7 @@ THETA_BASELINES = ("none", "mean")
 OBJECTIVES = ("paper", "joint")
 
 # Algorithm 1 as the paper writes it: theta on the gap alone (line 9), SAC's entropy on the inner policy (Theorem
-# 5.1). The section's defaults were these before the joint objective became the default (docs/mnse.md, section 7).
+# 5.1). A saved section without these keys ran with these values (the registry's `former_defaults`; docs/mnse.md).
 ALGORITHM_1 = {"objective": "paper", "entropy": "inner"}
 ALGORITHM_1_KEYS = tuple(f"mnse.{k}={v}" for k, v in ALGORITHM_1.items())  # as `key=value` overrides
 
