@@ -12,8 +12,8 @@ last run (same key, same sweep value: the copies compute exactly what the last r
 from the metrics (rows hold the real runs only) and from `RunResult.state`; checkpoints hold the padded state as
 laid out, and their metadata records the layout, so a resume must use the same layout (`check_resume`).
 
-One device in one process (`devices=1`, or a machine with one device) is the unsharded program exactly: `compile_trainer`
-and `commit` to device 0, nothing sharded.
+One device in one process (`devices=1`, or a machine with one device) is the unsharded program exactly:
+`compile_trainer` and `commit` to device 0, nothing sharded.
 """
 
 from __future__ import annotations
