@@ -44,6 +44,8 @@ from mnse_jax.config import TrainConfig
 from mnse_jax.core.networks import ACTIVATIONS, mode
 from mnse_jax.core.types import Agent, Metrics, PyTree, Transition
 from mnse_jax.core.update import apply_gradient, gradient_update
+from mnse_jax.envs.actuators import redundant_mask
+from mnse_jax.envs.registry import resolve_actuator
 
 
 @struct.dataclass
@@ -190,8 +192,6 @@ def step_metrics(extras: dict[str, jax.Array], config: TrainConfig, eap: float |
 
     `eap`: the run's EAP (a number, or (num_envs, 1) in an `eaps` sweep: `training.base.run_eap`); None: config.eap.
     """
-    from mnse_jax.envs import redundant_mask, resolve_actuator  # late: envs imports brax
-
     actuator = resolve_actuator(config.env, config.actuator)
     eap = config.eap if eap is None else eap
     return {"inner_redundant_fraction": jnp.mean(redundant_mask(extras["e"], eap, actuator))}

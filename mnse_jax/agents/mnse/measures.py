@@ -27,6 +27,8 @@ from jax.scipy.stats import norm
 from mnse_jax.agents.mnse import action_map
 from mnse_jax.agents.mnse.inverse_dynamics import bin_edges
 from mnse_jax.core.networks import tanh_log_det
+from mnse_jax.envs.actuators import linear_pieces
+from mnse_jax.envs.registry import resolve_actuator
 
 Z_MAX = 10.0  # standardized range kept: the Gaussian mass beyond it is below 1e-22
 _GL_X, _GL_W = (v.astype(np.float32) for v in np.polynomial.legendre.leggauss(48))  # NumPy: no JAX at import
@@ -51,8 +53,6 @@ def inner_bin_entropy(loc: jax.Array, scale: jax.Array, n_bins: int) -> jax.Arra
 
 def _cont_intervals(theta: jax.Array, floor: float, eap: float, kind: str) -> tuple[list, list]:
     """The e-intervals (lo, hi), each (A,), where the actuator is linear, and the atoms' e-intervals."""
-    from mnse_jax.envs.actuators import linear_pieces  # late: envs imports brax
-
     a_dim = theta.shape[0]
     one = jnp.ones((a_dim,), jnp.float32)
 
@@ -138,8 +138,6 @@ def make_measures(
     """`measure(policy_params, obs (B, obs), theta (A, N)) -> metrics` (`policy_measures`) for `config`'s actuator,
     on the first MEASURE_STATES states, with no gradient. With `oracle_map` the actuator after the oracle map is the
     identity (y = its input), so the measure sees no actuator; an `eaps` sweep leaves the actuator measures out."""
-    from mnse_jax.envs import resolve_actuator  # late: envs imports brax
-
     kind = "none" if config.oracle_map else resolve_actuator(config.env, config.actuator)
     eap = None if config.eaps is not None else float(config.eap)
     n_bins = config.mnse.inverse_bins

@@ -31,7 +31,7 @@ class SACConfig(Section):
     def fit(self, config: Any) -> None:
         if self.target_entropy_shift == "none":
             return
-        from mnse_jax.envs import resolve_actuator  # late: envs imports brax
+        from mnse_jax.envs import resolve_actuator  # late: envs.actuators imports jax (the sections need none)
 
         key = f"{self.key('target_entropy_shift')}={self.target_entropy_shift!r}"
         if resolve_actuator(config.env, config.actuator) == "none":
@@ -47,7 +47,7 @@ class SACConfig(Section):
 
 def actuator_log_slope(config: Any) -> float:
     """ln of the oracle map's slope for `config`'s actuator and eap (0 without a nonlinearity or in a sweep)."""
-    from mnse_jax.envs import resolve_actuator  # late: envs imports brax
+    from mnse_jax.envs import resolve_actuator  # late: envs.actuators imports jax (the sections need none)
     from mnse_jax.envs.actuators import oracle_log_slope
 
     if config.eaps is not None:
