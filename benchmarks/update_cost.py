@@ -8,7 +8,9 @@ An entry `algo+key=value+...` is that algorithm with the TrainConfig overrides (
 
 Lowers and compiles `agent.update` (the fused update the training program runs, on a zero batch) for each
 algorithm with the given sizes and prints, per algorithm, XLA's FLOP and byte counts of the compiled program and
-their ratio to the first algorithm's. These counts fix what a compute- or bandwidth-bound update (many vmapped seeds)
+their ratio to the first algorithm's. An agent whose updates take turns (`Agent.cycle`, e.g. MNSE with
+`mnse.model_every=k`) counts its cycle's total over the cycle's length, each distinct function compiled once, and
+the JSON names that length as `cycle`. These counts fix what a compute- or bandwidth-bound update (many vmapped seeds)
 can cost at best, whatever the kernels: MNSE's second network (the inverse-dynamics model, its step and its second
 forward) is arithmetic SAC does not have. Runs on any backend (the counts are the compiled program's, so they can
 differ slightly between backends). `--time-reps N` also times N calls of each compiled update, the entries taking
@@ -49,11 +51,17 @@ def zero_batch(config: TrainConfig, obs: int, act: int) -> Transition:
 
 
 def update_cost(config: TrainConfig, obs: int, act: int) -> dict[str, float]:
-    """FLOPs and bytes accessed of one compiled `agent.update` (XLA's cost analysis)."""
-    compiled, _ = compiled_update(config, obs, act)
-    cost = compiled.cost_analysis()
-    cost = cost[0] if isinstance(cost, list) else cost
-    return {"flops": float(cost["flops"]), "bytes_accessed": float(cost.get("bytes accessed", 0.0))}
+    """FLOPs and bytes accessed of one compiled `agent.update` (XLA's cost analysis); for an agent with a `cycle`,
+    the cycle's total over its length (each distinct function compiled once), and `cycle`, that length."""
+    programs = compiled_cycle(config, obs, act)
+    out = {"flops": 0.0, "bytes_accessed": 0.0}
+    for compiled, _, share in programs:
+        cost = compiled.cost_analysis()
+        cost = cost[0] if isinstance(cost, list) else cost
+        out["flops"] += share * float(cost["flops"])
+        out["bytes_accessed"] += share * float(cost.get("bytes accessed", 0.0))
+    length = len(make_agent(config, obs, act).cycle)
+    return {**out, **({"cycle": length} if length else {})}
 
 
 def parse_entry(entry: str) -> tuple[str, dict[str, Any]]:
@@ -70,29 +78,38 @@ def parse_entry(entry: str) -> tuple[str, dict[str, Any]]:
     return algo, overrides
 
 
-def compiled_update(config: TrainConfig, obs: int, act: int) -> tuple[Any, tuple[Any, ...]]:
-    """The compiled `agent.update` and the arguments it is called with (a zero batch)."""
+def compiled_cycle(config: TrainConfig, obs: int, act: int) -> list[tuple[Any, tuple[Any, ...], float]]:
+    """(compiled function, its arguments, its share of the updates) for each distinct function of the agent's
+    cycle; `[(agent.update, args, 1.0)]` without one."""
     agent = make_agent(config, obs, act)
     args = (agent.init(jax.random.PRNGKey(0)), zero_batch(config, obs, act), jax.random.PRNGKey(1))
-    return jax.jit(agent.update).lower(*args).compile(), args
+    cycle = agent.cycle or (agent.update,)
+    distinct = {id(fn): fn for fn in cycle}
+    return [
+        (jax.jit(fn).lower(*args).compile(), args, sum(f is fn for f in cycle) / len(cycle)) for fn in distinct.values()
+    ]
 
 
-def time_updates(programs: dict[str, tuple[Any, tuple[Any, ...]]], reps: int) -> dict[str, float]:
-    """Median seconds per call of each compiled update; the programs take turns in rounds of 10 calls."""
+def time_updates(programs: dict[str, list[tuple[Any, tuple[Any, ...], float]]], reps: int) -> dict[str, float]:
+    """Median seconds per update of each entry (`compiled_cycle`'s programs); they take turns in rounds of 10 calls."""
     import time
 
     import numpy as np
 
     samples: dict[str, list[float]] = {label: [] for label in programs}
-    for fn, args in programs.values():
-        jax.block_until_ready(fn(*args))  # warm up
+    for parts in programs.values():
+        for fn, args, _ in parts:
+            jax.block_until_ready(fn(*args))  # warm up
     for _ in range(max(1, reps // 10)):
-        for label, (fn, args) in programs.items():
-            t0 = time.perf_counter()
-            for _ in range(10):
-                out = fn(*args)
-            jax.block_until_ready(out)
-            samples[label].append((time.perf_counter() - t0) / 10)
+        for label, parts in programs.items():
+            seconds = 0.0  # a cycle's mean over its functions, each weighted by its share
+            for fn, args, share in parts:
+                t0 = time.perf_counter()
+                for _ in range(10):
+                    out = fn(*args)
+                jax.block_until_ready(out)
+                seconds += share * (time.perf_counter() - t0) / 10
+            samples[label].append(seconds)
     return {label: float(np.median(v)) for label, v in samples.items()}
 
 
@@ -118,7 +135,7 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         config = TrainConfig.from_preset("fast", env="ant", algo=algo, batch_size=a.batch, **keys)
         results[entry] = update_cost(config, a.obs, a.act)
         if a.time_reps:
-            programs[entry] = compiled_update(config, a.obs, a.act)
+            programs[entry] = compiled_cycle(config, a.obs, a.act)
     for entry, seconds in (time_updates(programs, a.time_reps) if a.time_reps else {}).items():
         results[entry]["seconds_per_update"] = seconds
     base = results[algos[0]]

@@ -38,7 +38,7 @@ ERRORS = [
         ["algo=mnse", "mnse.theta_lrr=1"],
         "error: unknown key mnse.theta_lrr; keys of mnse: mapping_bins, inverse_bins, theta_lr, inverse_lr, "
         "inverse_hidden, theta_estimator, slope_floor, theta_baseline, gap_reward, objective, gap_weight, "
-        "inverse_target, entropy",
+        "inverse_target, entropy, model_every, model_dtype",
     ),
     (["algo=ppo", "ppo.clip=wide"], "error: ppo.clip='wide' is not a valid number"),
     (["algo=ppo", "ppo.clip=0"], "error: ppo.clip=0.0 is out of range; allowed: > 0"),

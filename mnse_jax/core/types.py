@@ -46,6 +46,8 @@ class Agent:
     """(state, key, B) -> uniform random environment action and its extras, used before learning starts."""
     update: Callable[[PyTree, Transition, jax.Array], tuple[PyTree, Metrics]]
     """(state, normalized batch, key) -> (new state, scalar metrics): one gradient step of every part."""
+    cycle: tuple[Callable[[PyTree, Transition, jax.Array], tuple[PyTree, Metrics]], ...] = ()
+    """updates applied in turn, each on its own minibatch; empty: `update` every time (the off-policy trainer)."""
 
 
 Advantages = Callable[[Transition, jax.Array, jax.Array], tuple[jax.Array, jax.Array]]

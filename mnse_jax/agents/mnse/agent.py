@@ -18,7 +18,9 @@ Each update step, on one minibatch (Algorithm 1, lines 8-10):
    log pi(a|s) = log pi_i(e|s) - log|df/de| (`applied`, Eq. 8). With `mnse.gap_reward` the reward also gets
    alpha * log p_inv.
 Each update also logs the policy's entropy measures (`measures`) and how far p_inv's fit is behind the map
-(`inverse_target.lag_metrics`). docs/mnse.md explains these choices.
+(`inverse_target.lag_metrics`). With `mnse.model_every=k > 1` the agent's `cycle` is one such update followed by
+k - 1 light ones (steps 2 and 3 only, with the models as last fitted, and no measures). docs/mnse.md explains these
+choices.
 """
 
 from __future__ import annotations
@@ -72,8 +74,9 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
     """MNSE on top of SAC's parts; the inner action is stored in `extras["e"]` for diagnostics."""
     cfg, floor = config.mnse, config.mnse.slope_floor
     sac = make_sac_parts(config, obs_size, act_size)
-    model_net = ForwardModel(obs_size, tuple(cfg.inverse_hidden))  # swish: dg/da is continuous
-    inverse_net = InverseDynamics(act_size, cfg.inverse_bins, tuple(cfg.inverse_hidden), ACTIVATIONS[config.activation])
+    hidden, dtype = tuple(cfg.inverse_hidden), jnp.dtype(cfg.model_dtype)
+    model_net = ForwardModel(obs_size, hidden, dtype=dtype)  # swish: dg/da is continuous
+    inverse_net = InverseDynamics(act_size, cfg.inverse_bins, hidden, ACTIVATIONS[config.activation], dtype=dtype)
     parts = MNSEParts(sac, inverse_net.apply, model_net.apply, cfg, floor)
     theta_tx, inverse_tx, model_tx = (optax.adam(lr) for lr in (cfg.theta_lr, cfg.inverse_lr, cfg.inverse_lr))
     steps = Steps(
@@ -111,7 +114,9 @@ def make_agent(config: TrainConfig, obs_size: int, act_size: int) -> Agent:
         return action_map.forward(state.theta, e, floor), {"e": e}
 
     update = functools.partial(mnse_update, parts, steps)
-    return Agent(init=init, act=act, mode=act_mode, random_act=random_act, update=update)
+    light = functools.partial(mnse_update, parts, steps, fit_models=False)
+    cycle = (update,) + (light,) * (cfg.model_every - 1) if cfg.model_every > 1 else ()
+    return Agent(init=init, act=act, mode=act_mode, random_act=random_act, update=update, cycle=cycle)
 
 
 class Steps(NamedTuple):
@@ -125,39 +130,52 @@ class Steps(NamedTuple):
 
 
 def mnse_update(
-    parts: MNSEParts, steps: Steps, state: MNSEState, batch: Transition, key: jax.Array
+    parts: MNSEParts, steps: Steps, state: MNSEState, batch: Transition, key: jax.Array, fit_models: bool = True
 ) -> tuple[MNSEState, Metrics]:
-    """One MNSE update (the module doc's steps 1-3) on one minibatch."""
+    """One MNSE update (the module doc's steps 1-3) on one minibatch.
+
+    `fit_models=False` (static): the light update of `mnse.model_every`, steps 2 and 3 with p_inv and g as they
+    are; no model steps, entropy measures or lag metrics.
+    """
     # 1. p_inv (Eq. 11) on its target, then its logits at the batch with the new parameters.
     fit = inverse_fit(parts.mnse, state.theta, batch, parts.floor)
-    inverse, inverse_opt, _, inv_metrics = steps.inverse(
-        state.inverse, state.inverse_opt, batch.obs, batch.next_obs, fit.fit_on
-    )
+    new, inverse, inv_metrics, model_metrics = {}, state.inverse, {}, {}
+    if fit_models:
+        inverse, inverse_opt, _, inv_metrics = steps.inverse(
+            state.inverse, state.inverse_opt, batch.obs, batch.next_obs, fit.fit_on
+        )
+        new.update(inverse=inverse, inverse_opt=inverse_opt)
     logits = parts.inverse_apply(inverse, batch.obs, batch.next_obs)  # (B, A, M)
     log_pinv = fit.pinv_fn(logits, fit.e)  # (B,)
-    new, model_metrics = {"inverse": inverse, "inverse_opt": inverse_opt}, {}
-    if steps.model is not None:
-        new["model"], new["model_opt"], _, model_metrics = steps.model(
+    model = getattr(state, "model", None)  # None without the forward model
+    if fit_models and steps.model is not None:
+        model, new["model_opt"], _, model_metrics = steps.model(
             state.model, state.model_opt, batch.obs, batch.action, batch.next_obs
         )
+        new["model"] = model
     # 2. theta along the configured objective, with the updated p_inv (and forward model).
     theta_key, key = jax.random.split(key) if steps.objective.uses_key else (key, key)
-    inputs = ThetaInputs(batch, fit.e, log_pinv, fit.pinv_fn, state.sac, inverse, new.get("model"), theta_key)
+    inputs = ThetaInputs(batch, fit.e, log_pinv, fit.pinv_fn, state.sac, inverse, model, theta_key)
     grad, theta_metrics = steps.objective.grad(parts, state.theta, inputs)
     theta, new["theta_opt"] = apply_gradient(steps.theta_tx, state.theta, state.theta_opt, grad)
     # 3. SAC on the inner policy through the new, fixed map.
     sac_state, sac_metrics = sac_step(parts, state.sac, batch, key, theta, log_pinv)
     k = action_map.slopes(theta, parts.floor)  # (A, N)
     gap = jnp.mean(log_pinv)
-    measures = steps.measure(sac_state.policy, batch.obs, theta)
+    diagnostics = {}
+    if fit_models:
+        measures = steps.measure(sac_state.policy, batch.obs, theta)
+        diagnostics = {
+            **measures,
+            **lag_metrics(fit.pinv_fn, logits, batch.extras["e"], fit.e_current),
+            "mutual_info_bound": measures["bin_entropy"] + gap,
+        }
     metrics = {
         **sac_metrics,
         **inv_metrics,
         **model_metrics,
         **theta_metrics,
-        **measures,
-        **lag_metrics(fit.pinv_fn, logits, batch.extras["e"], fit.e_current),
-        "mutual_info_bound": measures["bin_entropy"] + gap,
+        **diagnostics,
         "gap_term": gap,
         "slope_min": jnp.min(k),
         "slope_max": jnp.max(k),

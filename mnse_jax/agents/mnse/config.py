@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 from mnse_jax.config.checks import ConfigError, Section, allowed, field_help, widths
 
 THETA_ESTIMATORS = ("model", "paper", "score")  # model: pathwise through a learned g; paper, score: score functions
 THETA_BASELINES = ("none", "mean")
 OBJECTIVES = ("paper", "joint")
+MODEL_DTYPES = ("float32", "bfloat16")
 
 # Algorithm 1 as the paper writes it: theta on the gap alone (line 9), SAC's entropy on the inner policy (Theorem
 # 5.1). A saved section without these keys ran with these values (the registry's `former_defaults`; docs/mnse.md).
@@ -27,7 +29,11 @@ class MNSEConfig(Section):
         3e-4, "learning rate of the action-map parameters theta (Adam); 0 freezes the identity"
     )
     inverse_lr: float = field_help(3e-4, "learning rate of the inverse dynamics model (Adam)")
-    inverse_hidden: tuple[int, ...] = field_help((256, 256), "hidden layer widths of the inverse dynamics model")
+    inverse_hidden: tuple[int, ...] = field_help(
+        (256, 256),
+        "hidden layer widths of both models: the inverse dynamics model p_inv and the forward model g "
+        "(theta_estimator=model)",
+    )
     theta_estimator: str = field_help(
         "model", "theta gradient: model (pathwise through a learned forward model), paper (Eq. 13) or score"
     )
@@ -58,7 +64,22 @@ class MNSEConfig(Section):
         "applied (Eq. 8: log pi(a|s) = log pi_i(e|s) - log|df/de|, alpha's target on H(pi))",
     )
 
+    model_every: int = field_help(
+        1,
+        "k: the two models (p_inv and g) take their gradient step on every k-th update only; theta and SAC step on "
+        "every update with the models as last fitted, and the diagnostics (entropy measures, lag) are logged on the "
+        "models' updates only. 1 = every update; k must divide the updates per vector step",
+    )
+    model_dtype: str = field_help(
+        "float32",
+        "compute dtype of both models' networks: float32 or bfloat16 (parameters stay float32; their outputs are "
+        "cast to float32 before any softmax, loss or gradient)",
+    )
+
     def validate(self) -> None:
+        if self.model_every < 1:
+            raise ConfigError(f"{self.key('model_every')}={self.model_every!r} is out of range; allowed: >= 1")
+        allowed(self.key("model_dtype"), self.model_dtype, MODEL_DTYPES)
         allowed(self.key("theta_estimator"), self.theta_estimator, THETA_ESTIMATORS)
         allowed(self.key("objective"), self.objective, OBJECTIVES)
         allowed(self.key("entropy"), self.entropy, ("inner", "applied"))
@@ -87,3 +108,14 @@ class MNSEConfig(Section):
         self._positive("mapping_bins", "inverse_bins", "inverse_lr")
         self._positive("theta_lr", zero_ok=True)  # 0 freezes the map at the identity (a control)
         widths(self.key("inverse_hidden"), self.inverse_hidden)
+
+    def fit(self, config: Any) -> None:
+        ups = config.num_envs * config.updates_per_step
+        if self.model_every == 1 or abs(ups - round(ups)) > 1e-9:  # a fractional count has its own error
+            return
+        if round(ups) % self.model_every:
+            raise ConfigError(
+                f"{self.key('model_every')}={self.model_every} does not divide the {round(ups)} updates per vector "
+                f"step (num_envs={config.num_envs} x updates_per_step={config.updates_per_step:g}); allowed: a "
+                f"divisor of {round(ups)}"
+            )

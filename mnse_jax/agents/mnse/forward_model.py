@@ -16,11 +16,15 @@ import jax.numpy as jnp
 
 
 class ForwardModel(nn.Module):
-    """MLP (s, a) -> predicted next observation s + delta(s, a). (..., obs_dim)."""
+    """MLP (s, a) -> predicted next observation s + delta(s, a). (..., obs_dim).
+
+    `dtype` is the layers' compute dtype (parameters stay float32); delta is cast to float32 before it is added.
+    """
 
     obs_dim: int
     hidden: Sequence[int] = (256, 256)
     activation: Callable[[jax.Array], jax.Array] = nn.swish
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(self, obs: jax.Array, action: jax.Array) -> jax.Array:
@@ -31,8 +35,9 @@ class ForwardModel(nn.Module):
             )
         h = jnp.concatenate([obs, action], axis=-1)  # (..., obs_dim + A)
         for width in self.hidden:
-            h = self.activation(nn.Dense(width)(h))
-        return obs + nn.Dense(self.obs_dim)(h)
+            h = self.activation(nn.Dense(width, dtype=self.dtype, param_dtype=jnp.float32)(h))
+        delta = nn.Dense(self.obs_dim, dtype=self.dtype, param_dtype=jnp.float32)(h)  # (..., obs_dim)
+        return obs + delta.astype(jnp.float32)
 
 
 def model_loss(

@@ -13,6 +13,7 @@ mass version; see docs/mnse.md.
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
+from typing import Any
 
 import flax.linen as nn
 import jax
@@ -74,8 +75,9 @@ def accuracy(logits: jax.Array, e: jax.Array) -> jax.Array:
 class InverseDynamics(nn.Module):
     """MLP (s, s') -> per-dimension categorical logits over M bins of the inner action. (..., act_dim, M).
 
-    Attributes: act_dim, n_bins (M), hidden layer sizes, activation, and use_diff (also feed s' - s,
-    which makes the action signal easy to read off for nearly-identical consecutive states).
+    Attributes: act_dim, n_bins (M), hidden layer sizes, activation, use_diff (also feed s' - s, which makes the
+    action signal easy to read off for nearly-identical consecutive states) and dtype, the layers' compute dtype
+    (parameters stay float32; the logits are returned in float32, so the log-softmax is float32's).
     """
 
     act_dim: int
@@ -83,6 +85,7 @@ class InverseDynamics(nn.Module):
     hidden: Sequence[int] = (256, 256)
     activation: Callable[[jax.Array], jax.Array] = nn.relu
     use_diff: bool = True
+    dtype: Any = jnp.float32
 
     @nn.compact
     def __call__(self, obs: jax.Array, next_obs: jax.Array) -> jax.Array:
@@ -91,6 +94,7 @@ class InverseDynamics(nn.Module):
         parts = [obs, next_obs, next_obs - obs] if self.use_diff else [obs, next_obs]
         h = jnp.concatenate(parts, axis=-1)  # (..., 2 or 3 * obs_dim)
         for width in self.hidden:
-            h = self.activation(nn.Dense(width)(h))
-        out = nn.Dense(self.act_dim * self.n_bins)(h)  # (..., act_dim * M)
+            h = self.activation(nn.Dense(width, dtype=self.dtype, param_dtype=jnp.float32)(h))
+        out = nn.Dense(self.act_dim * self.n_bins, dtype=self.dtype, param_dtype=jnp.float32)(h)
+        out = out.astype(jnp.float32)  # (..., act_dim * M)
         return out.reshape(*out.shape[:-1], self.act_dim, self.n_bins)
