@@ -107,7 +107,7 @@ def test_the_trainer_applies_a_cycle_in_order_on_its_own_minibatches_and_average
     """A toy 2-function cycle (no MNSE): the state after one vector step is the cycle applied by hand, and a metric
     is the mean over the updates that report it."""
     config = TrainConfig.from_preset("smoke", env="onestep", algo="sac", normalize_obs=False)
-    trainer, state = prefilled(config)
+    _, state = prefilled(config)
 
     def first(s, batch, key):
         x = s["x"] + jnp.sum(batch.reward) + jax.random.uniform(key)
