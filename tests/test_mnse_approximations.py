@@ -225,3 +225,23 @@ def test_a_smoke_run_with_both_approximations_trains_with_finite_metrics():
     for key in ("critic_loss", "inv_nll", "model_mse", "gap_term", "bin_entropy"):
         assert np.all(np.isfinite(np.asarray(metrics[key]))), key
     assert int(state.updates) == config.total_updates
+
+
+def test_update_cost_counts_a_cycle_per_update(tmp_path):
+    """`benchmarks.update_cost` gives a cycle's FLOPs per update: (full + light) / 2 with k=2, each compiled here."""
+    from benchmarks import update_cost
+
+    sizes = ["--obs", "4", "--act", "2", "--batch", "32", "--hidden", "16,16", "--out", str(tmp_path)]
+    record = update_cost.main(["--algos", "mnse,mnse+mnse.model_every=2", *sizes])["algos"]
+    every, half = record["mnse"], record["mnse+mnse.model_every=2"]
+    assert "cycle" not in every and half["cycle"] == 2
+    config = TrainConfig.from_preset(
+        "fast", env="ant", algo="mnse", batch_size=32, hidden=(16, 16), **{"mnse.inverse_hidden": (16, 16)}
+    )
+    agent = make_agent(config.replace(**{"mnse.model_every": 2}), 4, 2)
+    args = (agent.init(jax.random.PRNGKey(0)), update_cost.zero_batch(config, 4, 2), jax.random.PRNGKey(1))
+    flops = [jax.jit(f).lower(*args).compile().cost_analysis() for f in agent.cycle]
+    full, light = (float((c[0] if isinstance(c, list) else c)["flops"]) for c in flops)
+    assert light < full
+    np.testing.assert_allclose(every["flops"], full, rtol=1e-9)
+    np.testing.assert_allclose(half["flops"], (full + light) / 2, rtol=1e-9)
