@@ -1,0 +1,71 @@
+env: ant
+actuator: saturation
+eap: 0.4
+eaps: null
+backend: mjx
+episode_length: 1000
+solver_iterations: null
+ls_iterations: null
+ctrl_cost_on: u
+oracle_map: false
+algo: mnse
+preset: fast
+seed: 100
+seeds: 16
+num_envs: 128
+total_steps: 212352
+run_dir: null
+resume: null
+log_every: 10000
+eval_every: 50000
+eval_episodes: 128
+checkpoint_every: 2123520
+progress: false
+logger: jsonl
+compile_cache: ~/.cache/mnse_jax/xla
+parallel_compile: null
+devices: null
+distributed: 'off'
+connect_timeout_s: 300.0
+stall_timeout_s: 1800.0
+batch_size: 256
+buffer_size: 1000000
+learning_starts: 10000
+updates_per_step: 0.25
+update_unroll: 1
+gamma: 0.99
+tau: 0.005
+actor_lr: 0.0003
+critic_lr: 0.0003
+hidden:
+- 256
+- 256
+activation: relu
+critic_layer_norm: false
+normalize_obs: true
+reward_scale: 1.0
+nse_states: 8
+nse_samples: 256
+sac:
+  alpha_lr: 0.0003
+  init_alpha: 1.0
+  target_entropy: null
+  target_entropy_shift: none
+mnse:
+  mapping_bins: 20
+  inverse_bins: 20
+  theta_lr: 0.0003
+  inverse_lr: 0.0003
+  inverse_hidden:
+  - 256
+  - 256
+  theta_estimator: model
+  slope_floor: 0.1
+  theta_baseline: none
+  gap_reward: false
+  objective: joint
+  gap_weight: 1.0
+  inverse_target: stored
+  entropy: applied
+  model_every: 4
+  model_dtype: float32
