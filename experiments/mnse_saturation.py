@@ -55,6 +55,13 @@ METHODS = {
     "mnse_joint_inner": ["algo=mnse", "mnse.theta_estimator=model", "mnse.objective=joint", "mnse.entropy=inner"],
     "mnse_frozen": ["algo=mnse", "mnse.theta_lr=0"],  # theta stays the identity: must match SAC
 }
+# Cheaper models, each against mnse_joint (docs/performance.md, "Cheaper models"): a default changes only on "level".
+_JOINT = METHODS["mnse_joint"]
+METHODS |= {
+    "mnse_joint_every4": [*_JOINT, "mnse.model_every=4"],  # p_inv and g step on every 4th update
+    "mnse_joint_bf16": [*_JOINT, "mnse.model_dtype=bfloat16"],  # both models compute in bfloat16
+    "mnse_joint_small": [*_JOINT, "mnse.inverse_hidden=[128]"],  # one 128-unit layer per model
+}
 # setting -> (env, ctrl_cost_on, actuator, eap)
 SETTINGS = {
     "ant_y": ("ant", "y", "saturation", 0.4),

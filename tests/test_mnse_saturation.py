@@ -34,6 +34,20 @@ def test_configurations_cover_the_grid():
         parse_args(mnse_saturation.config_args(name, seeds=1, steps=100_000))
 
 
+def test_cheaper_model_configurations_are_joint_mnse_with_one_key_changed():
+    """The approximations' configurations differ from `mnse_joint` by their one key, and each builds a TrainConfig
+    whose MNSE section carries it (a default-valued key would make the verdict compare joint MNSE with itself)."""
+    from mnse_jax.config.cli import parse_args
+
+    joint = mnse_saturation.config_args("ant_u_mnse_joint", seeds=16, steps=1_000_000)
+    expected = {"every4": ("model_every", 4), "bf16": ("model_dtype", "bfloat16"), "small": ("inverse_hidden", (128,))}
+    for suffix, (key, value) in expected.items():
+        args = mnse_saturation.config_args(f"ant_u_mnse_joint_{suffix}", seeds=16, steps=1_000_000)
+        assert args[: len(joint)] == joint and len(args) == len(joint) + 1
+        config = parse_args(args)
+        assert getattr(config.mnse, key) == value != getattr(parse_args(joint).mnse, key)
+
+
 def test_metaworld_configurations_and_list():
     """experiments.metaworld: pick-place behind saturation, door-open behind a dead zone, SAC and MNSE; `--list`
     prints the names through the shared command line."""
