@@ -56,6 +56,16 @@ def test_summarize_ratios_and_targets_from_hand_numbers():
     assert all(v == {"value": None, "met": None} for v in empty["targets"].values())
 
 
+def test_the_update_case_times_an_agents_cycle_in_whole_rounds():
+    """With `mnse.model_every=2` the update case runs MNSE's cycle as the trainer does, so `update_k` must be a
+    multiple of it: 3 updates are refused with a line naming both numbers before anything compiles."""
+    args = settings.parse(["--quick", "--set", "mnse.model_every=2"])
+    args.train_env = "pointmass"
+    args.update_k = 3
+    with pytest.raises(SystemExit, match=r"update_k=3 is not a multiple of the agent's cycle of 2"):
+        cases.update_case(args, "mnse", seeds=1)
+
+
 def test_set_overrides_parse_literals_and_reach_the_config():
     args = settings.parse(["--quick", "--set", "update_unroll=4", "--set", "activation=tanh"])
     assert settings.overrides(args) == {"update_unroll": 4, "activation": "tanh"}

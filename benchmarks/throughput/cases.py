@@ -117,12 +117,18 @@ def update_case(a: argparse.Namespace, algo: str, seeds: int, name: str = "base"
         )
         return state, batch
 
+    cycle = agent.cycle or (agent.update,)  # an agent's cycle (MNSE's mnse.model_every) is timed as the trainer runs it
+    if a.update_k % len(cycle):
+        raise SystemExit(f"error: update_k={a.update_k} is not a multiple of the agent's cycle of {len(cycle)}")
+
     def k_updates(state: Any, batch: Transition, key: jax.Array) -> tuple[Any, jax.Array]:
         def body(s: Any, k: jax.Array) -> tuple[Any, jax.Array]:
-            s, metrics = agent.update(s, batch, k)
+            for update, uk in zip(cycle, jax.random.split(k, len(cycle)) if agent.cycle else (k,), strict=True):
+                s, metrics = update(s, batch, uk)
             return s, metrics["critic_loss"]
 
-        state, losses = jax.lax.scan(body, state, jax.random.split(key, a.update_k), unroll=config.update_unroll)
+        rounds = jax.random.split(key, a.update_k // len(cycle))
+        state, losses = jax.lax.scan(body, state, rounds, unroll=max(1, config.update_unroll // len(cycle)))
         return state, losses[-1]
 
     keys = jax.random.split(jax.random.PRNGKey(0), seeds)

@@ -34,7 +34,7 @@ DEFAULTS: dict[str, tuple[Any, Any]] = {
     "seeds_num_envs": (128, 8),
     "seeds_ratio": (0.25, 0.25),
     "update_seeds": ("1,16", "1"),
-    "update_k": (200, 5),
+    "update_k": (200, 4),
     "update_variants": ("unroll4,cmdbuf_while,cmdbuf_none,unroll4_cmdbuf_while", "unroll4,cmdbuf_none"),
     "chunk_updates": (2048, 16),
     "hidden": ("256,256", "32,32"),
