@@ -138,7 +138,8 @@ def test_quick_benchmark_writes_every_section(tmp_path, capsys):
     s = written["sections"]
     assert s["physics"]["pointmass/16"]["env_steps_per_s"] > 0
     update = s["update"]["sac/seeds2"]
-    assert update["seeds"] == 2 and update["ms_per_update"] > 0 and update["updates_per_call"] == 5
+    assert update["seeds"] == 2 and update["ms_per_update"] > 0
+    assert update["updates_per_call"] == settings.QUICK["update_k"]
     # The quick update variants of the first algo, at each update seed count (`--update-seeds 2` here).
     for name in ("unroll4", "cmdbuf_none"):
         case = s["update"][f"sac/seeds2/{name}"]
