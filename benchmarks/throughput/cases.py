@@ -117,17 +117,18 @@ def update_case(a: argparse.Namespace, algo: str, seeds: int, name: str = "base"
         )
         return state, batch
 
-    cycle = agent.cycle or (agent.update,)  # an agent's cycle (MNSE's mnse.model_every) is timed as the trainer runs it
+    cycle = agent.update_cycle  # an agent's cycle (MNSE's mnse.model_every) is timed as the trainer runs it
     if a.update_k % len(cycle):
         raise SystemExit(f"error: update_k={a.update_k} is not a multiple of the agent's cycle of {len(cycle)}")
 
     def k_updates(state: Any, batch: Transition, key: jax.Array) -> tuple[Any, jax.Array]:
-        def body(s: Any, k: jax.Array) -> tuple[Any, jax.Array]:
-            for update, uk in zip(cycle, jax.random.split(k, len(cycle)) if agent.cycle else (k,), strict=True):
-                s, metrics = update(s, batch, uk)
+        def body(s: Any, round_keys: jax.Array) -> tuple[Any, jax.Array]:
+            for update, k in zip(cycle, round_keys, strict=True):
+                s, metrics = update(s, batch, k)
             return s, metrics["critic_loss"]
 
-        rounds = jax.random.split(key, a.update_k // len(cycle))
+        keys = jax.random.split(key, a.update_k)  # as the trainer: one key per update, in rounds of the cycle
+        rounds = keys.reshape(a.update_k // len(cycle), len(cycle), *keys.shape[1:])
         state, losses = jax.lax.scan(body, state, rounds, unroll=max(1, config.update_unroll // len(cycle)))
         return state, losses[-1]
 

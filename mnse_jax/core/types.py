@@ -49,6 +49,11 @@ class Agent:
     cycle: tuple[Callable[[PyTree, Transition, jax.Array], tuple[PyTree, Metrics]], ...] = ()
     """updates applied in turn, each on its own minibatch; empty: `update` every time (the off-policy trainer)."""
 
+    @property
+    def update_cycle(self) -> tuple[Callable[[PyTree, Transition, jax.Array], tuple[PyTree, Metrics]], ...]:
+        """The updates applied in turn: `cycle`, or `update` alone."""
+        return self.cycle or (self.update,)
+
 
 Advantages = Callable[[Transition, jax.Array, jax.Array], tuple[jax.Array, jax.Array]]
 """(rollout (T, E), V(obs) (T, E), V(next_obs) (T, E)) -> (advantage (T, E), value target (T, E)).

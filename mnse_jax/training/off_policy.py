@@ -55,14 +55,14 @@ def make_update_agent(
 ) -> Callable[[TrainState, jax.Array], tuple[TrainState, Metrics]]:
     """`update_agent(state, key)`: `updates_per_vector_step` updates on minibatches sampled from the buffer.
 
-    With `agent.cycle` (c functions), `updates_per_vector_step / c` rounds of the cycle's functions in order, each on
-    its own minibatch; a metric is the mean over the updates that report it. The structure is static, so vmapped
-    seeds compute each function only where it runs. The update half of a training vector step (the benchmark also
-    times it alone, without the physics).
+    `updates_per_vector_step / c` rounds of `agent.update_cycle`'s c functions in order (`update` alone, c = 1,
+    unless the agent has a `cycle`), each on its own minibatch; a metric is the mean over the updates that report
+    it. The structure is static, so vmapped seeds compute each function only where it runs. The update half of a
+    training vector step (the benchmark also times it alone, without the physics).
     """
     norm = observation_norm(config)
-    n_updates, cycle = config.updates_per_vector_step, agent.cycle
-    if cycle and n_updates % len(cycle):
+    n_updates, cycle = config.updates_per_vector_step, agent.update_cycle
+    if n_updates % len(cycle):
         raise ValueError(f"updates_per_vector_step={n_updates} is not a multiple of the agent's cycle ({len(cycle)})")
 
     def update_agent(state: TrainState, key: jax.Array) -> tuple[TrainState, Metrics]:
@@ -72,25 +72,19 @@ def make_update_agent(
             batch = batch.replace(obs=norm(state.obs_stats, batch.obs), next_obs=norm(state.obs_stats, batch.next_obs))
             return update(agent_state, batch, loss_key)
 
+        def round_of_cycle(agent_state: PyTree, round_keys: jax.Array) -> tuple[PyTree, tuple[Metrics, ...]]:
+            out = []
+            for update, update_key in zip(cycle, round_keys, strict=True):
+                agent_state, m = one_update(update, agent_state, update_key)
+                out.append(m)
+            return agent_state, tuple(out)
+
         keys = jax.random.split(key, n_updates)
-        if not cycle:
-            body = lambda s, k: one_update(agent.update, s, k)
-            agent_state, metrics = jax.lax.scan(body, state.agent, keys, unroll=config.update_unroll)
-            metrics = jax.tree.map(jnp.mean, metrics)
-        else:
-
-            def round_of_cycle(agent_state: PyTree, round_keys: jax.Array) -> tuple[PyTree, tuple[Metrics, ...]]:
-                out = []
-                for update, update_key in zip(cycle, round_keys, strict=True):
-                    agent_state, m = one_update(update, agent_state, update_key)
-                    out.append(m)
-                return agent_state, tuple(out)
-
-            rounds = keys.reshape(n_updates // len(cycle), len(cycle), *keys.shape[1:])
-            unroll = max(1, config.update_unroll // len(cycle))  # update_unroll counts updates, a round is c
-            agent_state, per_fn = jax.lax.scan(round_of_cycle, state.agent, rounds, unroll=unroll)
-            names = dict.fromkeys(k for m in per_fn for k in m)  # in order of first appearance
-            metrics = {k: jnp.mean(jnp.concatenate([m[k] for m in per_fn if k in m])) for k in names}
+        rounds = keys.reshape(n_updates // len(cycle), len(cycle), *keys.shape[1:])
+        unroll = max(1, config.update_unroll // len(cycle))  # update_unroll counts updates, a round is c
+        agent_state, per_fn = jax.lax.scan(round_of_cycle, state.agent, rounds, unroll=unroll)
+        names = dict.fromkeys(k for m in per_fn for k in m)  # in order of first appearance
+        metrics = {k: jnp.mean(jnp.concatenate([m[k] for m in per_fn if k in m])) for k in names}
         new_state = state.replace(agent=agent_state, updates=state.updates + n_updates)
         return new_state, metrics
 
