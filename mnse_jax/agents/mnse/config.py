@@ -110,12 +110,12 @@ class MNSEConfig(Section):
         widths(self.key("inverse_hidden"), self.inverse_hidden)
 
     def fit(self, config: Any) -> None:
-        ups = config.num_envs * config.updates_per_step
-        if self.model_every == 1 or abs(ups - round(ups)) > 1e-9:  # a fractional count has its own error
+        n = config.updates_per_vector_step
+        if self.model_every == 1 or abs(config.num_envs * config.updates_per_step - n) > 1e-9:  # fractional: own error
             return
-        if round(ups) % self.model_every:
+        if n % self.model_every:
             raise ConfigError(
-                f"{self.key('model_every')}={self.model_every} does not divide the {round(ups)} updates per vector "
-                f"step (num_envs={config.num_envs} x updates_per_step={config.updates_per_step:g}); allowed: a "
-                f"divisor of {round(ups)}"
+                f"{self.key('model_every')}={self.model_every} does not divide the {n} updates per vector step "
+                f"(num_envs={config.num_envs} x updates_per_step={config.updates_per_step:g}); allowed: a divisor "
+                f"of {n}"
             )
