@@ -32,11 +32,11 @@ from typing import Any
 import jax
 import numpy as np
 
+from benchmarks.records import write_record
 from benchmarks.update_cost import parse_entry
 from mnse_jax import TrainConfig
 from mnse_jax.core import buffer as buffer_lib
 from mnse_jax.core.types import Transition
-from mnse_jax.runner.provenance import provenance
 from mnse_jax.training.base import observation_norm
 from mnse_jax.training.off_policy import make_off_policy_trainer, make_update_agent
 from mnse_jax.training.programs import seed_keys
@@ -223,17 +223,17 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         r["vector_step_over_first"] = (
             r["seconds_per_vector_step"]["chunk"] / results[first]["seconds_per_vector_step"]["chunk"]
         )
-    record = {
-        "provenance": provenance(None if argv is None else ["python", "-m", "benchmarks.cpu_profile", *argv]),
-        "settings": {**TABLE, **common, "rounds": a.rounds, "chunk_vector_steps": CHUNK_STEPS},
-        "loadavg_1min": loads,
-        "pjrt_nproc": os.environ.get("PJRT_NPROC"),
-        "algos": results,
-        "samples_s": times,
-    }
-    a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "cpu_profile.json").write_text(json.dumps(record, indent=2) + "\n")
-    return record
+    return write_record(
+        a.out,
+        "cpu_profile.json",
+        "benchmarks.cpu_profile",
+        argv,
+        settings={**TABLE, **common, "rounds": a.rounds, "chunk_vector_steps": CHUNK_STEPS},
+        loadavg_1min=loads,
+        pjrt_nproc=os.environ.get("PJRT_NPROC"),
+        algos=results,
+        samples_s=times,
+    )
 
 
 if __name__ == "__main__":

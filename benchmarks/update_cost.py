@@ -22,17 +22,16 @@ to the first entry's (a ratio measured in one process, the only speed comparison
 from __future__ import annotations
 
 import argparse
-import json
 from pathlib import Path
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 
+from benchmarks.records import write_record
 from benchmarks.throughput.settings import hidden_sizes
 from mnse_jax import TrainConfig
 from mnse_jax.core.types import Transition
-from mnse_jax.runner.provenance import provenance
 from mnse_jax.training.off_policy import make_agent
 
 
@@ -50,18 +49,16 @@ def zero_batch(config: TrainConfig, obs: int, act: int) -> Transition:
     )
 
 
-def update_cost(config: TrainConfig, obs: int, act: int) -> dict[str, float]:
-    """FLOPs and bytes accessed of one compiled `agent.update` (XLA's cost analysis); for an agent with a `cycle`,
-    the cycle's total over its length (each distinct function compiled once), and `cycle`, that length."""
-    programs = compiled_cycle(config, obs, act)
+def update_cost(programs: list[tuple[Any, tuple[Any, ...], float]]) -> dict[str, float]:
+    """FLOPs and bytes accessed of one update, from `compiled_cycle`'s programs (XLA's cost analysis): for an agent
+    with a `cycle`, the cycle's total over its length."""
     out = {"flops": 0.0, "bytes_accessed": 0.0}
     for compiled, _, share in programs:
         cost = compiled.cost_analysis()
         cost = cost[0] if isinstance(cost, list) else cost
         out["flops"] += share * float(cost["flops"])
         out["bytes_accessed"] += share * float(cost.get("bytes accessed", 0.0))
-    length = len(make_agent(config, obs, act).cycle)
-    return {**out, **({"cycle": length} if length else {})}
+    return out
 
 
 def parse_entry(entry: str) -> tuple[str, dict[str, Any]]:
@@ -78,16 +75,17 @@ def parse_entry(entry: str) -> tuple[str, dict[str, Any]]:
     return algo, overrides
 
 
-def compiled_cycle(config: TrainConfig, obs: int, act: int) -> list[tuple[Any, tuple[Any, ...], float]]:
+def compiled_cycle(config: TrainConfig, obs: int, act: int) -> tuple[list[tuple[Any, tuple[Any, ...], float]], int]:
     """(compiled function, its arguments, its share of the updates) for each distinct function of the agent's
-    cycle; `[(agent.update, args, 1.0)]` without one."""
+    `update_cycle` (`[(agent.update, args, 1.0)]` without a cycle), and the length of its `cycle` (0 without one)."""
     agent = make_agent(config, obs, act)
     args = (agent.init(jax.random.PRNGKey(0)), zero_batch(config, obs, act), jax.random.PRNGKey(1))
-    cycle = agent.cycle or (agent.update,)
+    cycle = agent.update_cycle
     distinct = {id(fn): fn for fn in cycle}
-    return [
+    programs = [
         (jax.jit(fn).lower(*args).compile(), args, sum(f is fn for f in cycle) / len(cycle)) for fn in distinct.values()
     ]
+    return programs, len(agent.cycle)
 
 
 def time_updates(programs: dict[str, list[tuple[Any, tuple[Any, ...], float]]], reps: int) -> dict[str, float]:
@@ -133,9 +131,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         algo, overrides = parse_entry(entry)
         keys = {**hidden_sizes(algo, hidden), **overrides}  # an entry's own keys win over --hidden
         config = TrainConfig.from_preset("fast", env="ant", algo=algo, batch_size=a.batch, **keys)
-        results[entry] = update_cost(config, a.obs, a.act)
-        if a.time_reps:
-            programs[entry] = compiled_cycle(config, a.obs, a.act)
+        programs[entry], cycle = compiled_cycle(config, a.obs, a.act)
+        results[entry] = {**update_cost(programs[entry]), **({"cycle": cycle} if cycle else {})}
     for entry, seconds in (time_updates(programs, a.time_reps) if a.time_reps else {}).items():
         results[entry]["seconds_per_update"] = seconds
     base = results[algos[0]]
@@ -149,14 +146,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
         ratio = f"{r['time_over_base']:12.3f}" if "time_over_base" in r else f"{'-':>12s}"
         mflop, mb = r["flops"] / 1e6, r["bytes_accessed"] / 1e6
         print(f"{entry:{width}s} {mflop:15.1f} {mb:12.1f} {r['flops_over_base']:12.3f} {ratio}")
-    record = {
-        "provenance": provenance(None if argv is None else ["python", "-m", "benchmarks.update_cost", *argv]),
-        "sizes": {"obs": a.obs, "act": a.act, "batch": a.batch, "hidden": list(hidden)},
-        "algos": results,
-    }
-    a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "update_cost.json").write_text(json.dumps(record, indent=2) + "\n")
-    return record
+    sizes = {"obs": a.obs, "act": a.act, "batch": a.batch, "hidden": list(hidden)}
+    return write_record(a.out, "update_cost.json", "benchmarks.update_cost", argv, sizes=sizes, algos=results)
 
 
 if __name__ == "__main__":

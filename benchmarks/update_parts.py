@@ -19,7 +19,6 @@ describe the update as the losses define it; the fused number is the agent's.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 from collections.abc import Callable
 from pathlib import Path
@@ -30,6 +29,7 @@ import jax.numpy as jnp
 import optax
 
 from benchmarks import repeats
+from benchmarks.records import write_record
 from benchmarks.throughput.settings import hidden_sizes
 from benchmarks.update_cost import parse_entry, zero_batch
 from mnse_jax import TrainConfig
@@ -43,7 +43,6 @@ from mnse_jax.agents.sac.config import actuator_log_slope
 from mnse_jax.agents.sac.losses import make_sac_losses
 from mnse_jax.core.networks import ACTIVATIONS
 from mnse_jax.core.update import apply_gradient, gradient_update, polyak
-from mnse_jax.runner.provenance import provenance
 from mnse_jax.training.off_policy import make_agent
 
 Part = tuple[Callable[..., Any], tuple[Any, ...]]
@@ -233,14 +232,8 @@ def main(argv: list[str] | None = None) -> dict[str, Any]:
             print(f"error: --algos entry {entry!r}: {err}", file=sys.stderr)
             raise SystemExit(2) from None
         print(report(entry, results[entry], results[entries[0]]["fused"]["flops"]))
-    record = {
-        "provenance": provenance(None if argv is None else ["python", "-m", "benchmarks.update_parts", *argv]),
-        "sizes": {"obs": a.obs, "act": a.act, "batch": a.batch, "hidden": list(hidden)},
-        "algos": results,
-    }
-    a.out.mkdir(parents=True, exist_ok=True)
-    (a.out / "update_parts.json").write_text(json.dumps(record, indent=2) + "\n")
-    return record
+    sizes = {"obs": a.obs, "act": a.act, "batch": a.batch, "hidden": list(hidden)}
+    return write_record(a.out, "update_parts.json", "benchmarks.update_parts", argv, sizes=sizes, algos=results)
 
 
 if __name__ == "__main__":
