@@ -12,6 +12,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from trees import tree_equal
 
 from mnse_jax.agents.mnse.forward_model import ForwardModel
 from mnse_jax.agents.mnse.inverse_dynamics import InverseDynamics, log_prob
@@ -44,10 +45,6 @@ def random_batch(agent: Agent, state, key: jax.Array, obs: int, b: int = 32) -> 
     )
 
 
-def leaves_equal(a, b) -> bool:
-    return all(np.array_equal(x, y) for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True))
-
-
 def test_model_every_1_builds_no_cycle_and_k_builds_one_full_then_light_updates():
     assert make_agent(tiny(), 1, 1).cycle == ()
     agent = make_agent(tiny(**{"mnse.model_every": 4}), 1, 1)
@@ -63,11 +60,11 @@ def test_the_light_update_leaves_both_models_and_moves_theta_and_sac():
     after_full, full_metrics = jax.jit(full)(state, batch, jax.random.PRNGKey(2))
     after, metrics = jax.jit(light)(after_full, batch, jax.random.PRNGKey(3))
     for field in ("inverse", "inverse_opt", "model", "model_opt"):
-        assert not leaves_equal(getattr(state, field), getattr(after_full, field)), field  # the full update fits
-        assert leaves_equal(getattr(after_full, field), getattr(after, field)), field
+        assert not tree_equal(getattr(state, field), getattr(after_full, field)), field  # the full update fits
+        assert tree_equal(getattr(after_full, field), getattr(after, field)), field
     assert not np.array_equal(after.theta, after_full.theta)
-    assert not leaves_equal(after.sac.policy, after_full.sac.policy)
-    assert not leaves_equal(after.sac.q, after_full.sac.q)
+    assert not tree_equal(after.sac.policy, after_full.sac.policy)
+    assert not tree_equal(after.sac.q, after_full.sac.q)
     # No model losses or diagnostics in the light update; everything it reports, the full update reports too.
     assert set(metrics) < set(full_metrics)
     assert {"inv_nll", "model_mse", "bin_entropy", "mutual_info_bound"} & set(metrics) == set()

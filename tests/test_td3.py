@@ -7,6 +7,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from trees import tree_equal
 
 from mnse_jax.agents.td3.agent import exploration_action
 from mnse_jax.agents.td3.agent import make_agent as make_td3
@@ -110,13 +111,6 @@ def test_actor_loss_is_minus_first_critic(setup, jit):
 def tiny_td3(**kw):
     config = TrainConfig.from_preset("smoke", algo="td3", hidden=(8,), tau=0.1, **kw)
     return config, make_td3(config, obs_size=3, act_size=2)
-
-
-def tree_equal(a, b) -> bool:
-    return all(
-        np.array_equal(np.asarray(x), np.asarray(y))
-        for x, y in zip(jax.tree.leaves(a), jax.tree.leaves(b), strict=True)
-    )
 
 
 @pytest.mark.parametrize("jit", [False, True])
